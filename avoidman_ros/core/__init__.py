@@ -1,0 +1,1 @@
+"""Plain numpy + pinocchio core: no rclpy here, so nodes, runner, benchmarks and tests share it."""

@@ -1,0 +1,130 @@
+"""Registry of the robots shipped with the package (URDFs in ``avoidman_ros/urdf/``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from avoidman_ros.core.robot import Robot, TaskKind
+
+URDF_DIRECTORY = Path(__file__).resolve().parent.parent / "urdf"
+
+#: PA10-7C standard DH link offsets d_i in m (ALGORITHMS.md §7).
+PA10_DH_D_M = (0.317, 0.0, 0.450, 0.0, 0.480, 0.0, 0.070)
+#: PA10-7C standard DH twists alpha_i in rad.
+PA10_DH_ALPHA_RAD = (-np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, 0.0)
+#: Default tool: the seeds' 0.160 m "hand" is the 0.070 m flange offset plus this tool.
+PA10_DEFAULT_TOOL_LENGTH_M = 0.090
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """How to load one registered robot.
+
+    Attributes:
+        name: Registry name.
+        description: One line for ``--list-robots``.
+        urdf_file: File name in the URDF directory.
+        hand_frame: Hand frame name.
+        task_kind: The primary task.
+        link_radius_m: Default capsule radius.
+    """
+
+    name: str
+    description: str
+    urdf_file: str
+    hand_frame: str
+    task_kind: TaskKind
+    link_radius_m: float
+
+
+ROBOT_SPECS: dict[str, RobotSpec] = {
+    spec.name: spec
+    for spec in (
+        RobotSpec(
+            "planar4_025",
+            "planar 4-link, 0.25 m links (seed 000 Fig.5)",
+            "planar4_025.urdf",
+            "hand",
+            TaskKind.PLANAR_POSITION,
+            0.02,
+        ),
+        RobotSpec(
+            "planar4_100",
+            "planar 4-link, 1.00 m links (seed 000 simulation, A->F path)",
+            "planar4_100.urdf",
+            "hand",
+            TaskKind.PLANAR_POSITION,
+            0.05,
+        ),
+        RobotSpec(
+            "planar7_025",
+            "planar 7-link, 0.25 m links (seed 000 Fig.6, plural avoidance tasks)",
+            "planar7_025.urdf",
+            "hand",
+            TaskKind.PLANAR_POSITION,
+            0.02,
+        ),
+        RobotSpec(
+            "pa10",
+            "Mitsubishi PA10-7C, S-R-S, 5-D task: position + approach (seeds 001/002)",
+            "pa10.urdf",
+            "tool",
+            TaskKind.POSITION_APPROACH,
+            0.06,
+        ),
+    )
+}
+
+
+def list_robot_names() -> list[str]:
+    """Names accepted by :func:`load_robot`, sorted."""
+    return sorted(ROBOT_SPECS)
+
+
+def load_robot(
+    name: str,
+    link_radius_m: float | None = None,
+    tool_length_m: float | None = None,
+    velocity_limits_rad_s: np.ndarray | None = None,
+) -> Robot:
+    """Load a registered robot.
+
+    Args:
+        name: One of :func:`list_robot_names`.
+        link_radius_m: Capsule radius override, m (> 0).
+        tool_length_m: PA10 only: tool length beyond the flange, m (>= 0).
+        velocity_limits_rad_s: Joint speed limit override, shape (n,), rad/s (> 0).
+
+    Raises:
+        ValueError: Unknown name or invalid override, with a message naming it.
+    """
+    if name not in ROBOT_SPECS:
+        raise ValueError(f"unknown robot '{name}'; expected one of {', '.join(list_robot_names())}")
+    spec = ROBOT_SPECS[name]
+    radius = spec.link_radius_m if link_radius_m is None else float(link_radius_m)
+    if not radius > 0.0:
+        raise ValueError(f"link_radius_m must be > 0, got {radius}")
+    hand_offset = None
+    if tool_length_m is not None:
+        if spec.task_kind is not TaskKind.POSITION_APPROACH:
+            raise ValueError(f"tool_length_m applies to the pa10 only, not to '{name}'")
+        if not float(tool_length_m) >= 0.0:
+            raise ValueError(f"tool_length_m must be >= 0, got {tool_length_m}")
+        hand_offset = np.array([0.0, 0.0, PA10_DH_D_M[6] + float(tool_length_m)])
+    robot = Robot(
+        name=name,
+        urdf_path=str(URDF_DIRECTORY / spec.urdf_file),
+        hand_frame=spec.hand_frame,
+        task_kind=spec.task_kind,
+        link_radius_m=radius,
+        hand_offset_m=hand_offset,
+        velocity_limits_rad_s=velocity_limits_rad_s,
+    )
+    if velocity_limits_rad_s is not None:
+        limits = robot.velocity_limits_rad_s
+        if limits.shape != (robot.nq,) or not np.all(limits > 0.0):
+            raise ValueError(f"velocity_limits_rad_s must be {robot.nq} positive numbers, got {limits.tolist()}")
+    return robot

@@ -1,0 +1,83 @@
+<?xml version="1.0"?>
+<robot name="planar7_025">
+  <link name="base_link">
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint1" type="revolute">
+    <parent link="base_link"/><child link="link1"/>
+    <origin xyz="0.000000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link1">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint2" type="revolute">
+    <parent link="link1"/><child link="link2"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link2">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint3" type="revolute">
+    <parent link="link2"/><child link="link3"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link3">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint4" type="revolute">
+    <parent link="link3"/><child link="link4"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link4">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint5" type="revolute">
+    <parent link="link4"/><child link="link5"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link5">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint6" type="revolute">
+    <parent link="link5"/><child link="link6"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link6">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="joint7" type="revolute">
+    <parent link="link6"/><child link="link7"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-6.283185307" upper="6.283185307" effort="100" velocity="1.0"/>
+  </joint>
+  <link name="link7">
+    <visual><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></visual>
+    <collision><origin xyz="0.125000 0 0" rpy="0 1.570796327 0"/><geometry><cylinder radius="0.03" length="0.250000"/></geometry></collision>
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="hand_joint" type="fixed">
+    <parent link="link7"/><child link="hand"/>
+    <origin xyz="0.250000 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="hand">
+    <inertial><mass value="1.0"/><origin xyz="0 0 0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+</robot>

@@ -1,0 +1,37 @@
+"""ament_python package avoidman_ros.
+
+install_requires stays at setuptools (as in ros2/demos) so ``colcon build`` on a machine with
+ROS 2 Jazzy from apt never tries to fetch the PyPI ROS wheels; a pip venv installs the pinned
+dependencies from requirements.txt.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = "avoidman_ros"
+
+CONSOLE_SCRIPTS = [
+    "avoidman-inspect = avoidman_ros.cli.inspect:main",
+]
+
+setup(
+    name=PACKAGE_NAME,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE_NAME: ["urdf/*.urdf"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE_NAME]),
+        ("share/" + PACKAGE_NAME, ["package.xml"]),
+        ("share/" + PACKAGE_NAME + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE_NAME + "/urdf", glob("avoidman_ros/urdf/*.urdf")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="avoidman_ros developers",
+    maintainer_email="dev@avoidman.local",
+    description="Avoidance-manipulability preview and predictive control of redundant manipulators",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)
