@@ -28,7 +28,7 @@ def unit_ball_volume(rank: int) -> float:
     return math.pi ** (rank / 2.0) / math.gamma(rank / 2.0 + 1.0)
 
 
-def compute_pseudo_inverse(matrices: np.ndarray, relative_tolerance: float = 1e-12) -> np.ndarray:
+def compute_pseudo_inverse(matrices: np.ndarray, relative_tolerance: float = 1e-9) -> np.ndarray:
     """Moore–Penrose pseudo-inverse of stacked matrices (..., r, c) -> (..., c, r)."""
     return np.linalg.pinv(matrices, rtol=relative_tolerance)
 

@@ -30,6 +30,8 @@ class RobotSpec:
         hand_frame: Hand frame name.
         task_kind: The primary task.
         link_radius_m: Default capsule radius.
+        influence_distance_m: Default FIRAS influence distance ρ₀ (potential spaces of 000).
+        potential_gain: Default FIRAS gain η.
     """
 
     name: str
@@ -38,6 +40,8 @@ class RobotSpec:
     hand_frame: str
     task_kind: TaskKind
     link_radius_m: float
+    influence_distance_m: float
+    potential_gain: float
 
 
 ROBOT_SPECS: dict[str, RobotSpec] = {
@@ -50,6 +54,8 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             "hand",
             TaskKind.PLANAR_POSITION,
             0.02,
+            0.05,
+            1e-4,
         ),
         RobotSpec(
             "planar4_100",
@@ -58,6 +64,8 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             "hand",
             TaskKind.PLANAR_POSITION,
             0.05,
+            0.30,
+            1e-2,
         ),
         RobotSpec(
             "planar7_025",
@@ -66,6 +74,8 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             "hand",
             TaskKind.PLANAR_POSITION,
             0.02,
+            0.05,
+            1e-4,
         ),
         RobotSpec(
             "pa10",
@@ -74,6 +84,8 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             "tool",
             TaskKind.POSITION_APPROACH,
             0.06,
+            0.10,
+            1e-3,
         ),
     )
 }

@@ -1,0 +1,144 @@
+"""Robot models and kinematics, checked against closed forms, finite differences and pinocchio."""
+
+import numpy as np
+import pytest
+
+from avoidman_ros.core.robot import HandTarget
+from avoidman_ros.core.robots import PA10_DH_ALPHA_RAD, PA10_DH_D_M, list_robot_names, load_robot
+from conftest import FIG5_CONFIGURATION, random_configurations
+
+
+def planar_forward_kinematics(link_lengths, q):
+    """Closed form: joint k sits at sum_{j<k} L_j (cos, sin)(q_1 + ... + q_j)."""
+    angles = np.cumsum(q)
+    steps = np.stack([link_lengths * np.cos(angles), link_lengths * np.sin(angles)], axis=1)
+    return np.vstack([np.zeros(2), np.cumsum(steps, axis=0)])
+
+
+def dh_forward_kinematics(q, tool_length_m=0.09):
+    """Product of standard DH transforms Rz(q) Tz(d) Rx(alpha) of ALGORITHMS.md §7."""
+    transform = np.eye(4)
+    origins = [transform[:3, 3].copy()]
+    for angle, d, alpha in zip(q, PA10_DH_D_M, PA10_DH_ALPHA_RAD):
+        c, s = np.cos(angle), np.sin(angle)
+        rz = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+        tz = np.eye(4)
+        tz[2, 3] = d
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        rx = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1.0]])
+        transform = transform @ rz @ tz @ rx
+        origins.append(transform[:3, 3].copy())
+    tcp = transform[:3, 3] + tool_length_m * transform[:3, 2]
+    return np.array(origins), tcp, transform[:3, :3]
+
+
+def test_registry_lists_the_four_models():
+    assert list_robot_names() == ["pa10", "planar4_025", "planar4_100", "planar7_025"]
+    with pytest.raises(ValueError, match="unknown robot 'ur5'"):
+        load_robot("ur5")
+
+
+def test_fig5_hand_position(planar4):
+    position, _ = planar4.compute_hand_pose(FIG5_CONFIGURATION)
+    np.testing.assert_allclose(position[:2], [0.600, 0.300], atol=1e-3)
+
+
+@pytest.mark.parametrize("name,length,joints", [("planar4_025", 0.25, 4), ("planar4_100", 1.0, 4), ("planar7_025", 0.25, 7)])
+def test_planar_link_points_match_closed_form(name, length, joints):
+    robot = load_robot(name)
+    for q in random_configurations(robot, 50, seed=1):
+        expected = planar_forward_kinematics(np.full(joints, length), q)
+        points = robot.compute_link_points(q)
+        np.testing.assert_allclose(points[:, :2], expected, atol=1e-12)
+        np.testing.assert_allclose(points[:, 2], 0.0, atol=1e-12)
+
+
+def test_pa10_matches_dh_table(pa10):
+    for q in random_configurations(pa10, 200, seed=2):
+        origins, tcp, rotation = dh_forward_kinematics(q)
+        points = pa10.compute_link_points(q)
+        # P[0] is joint 1 at the base; P[i] is the origin of DH frame i; P[7] is the TCP.
+        np.testing.assert_allclose(points[:7], origins[:7], atol=1e-12)
+        np.testing.assert_allclose(points[7], tcp, atol=1e-12)
+        _, hand_rotation = pa10.compute_hand_pose(q)
+        np.testing.assert_allclose(hand_rotation, rotation, atol=1e-12)
+    np.testing.assert_allclose(pa10.compute_hand_pose(np.zeros(7))[0], [0, 0, 0.317 + 0.45 + 0.48 + 0.07 + 0.09])
+
+
+def test_pa10_limits_and_tool_parameter():
+    robot = load_robot("pa10", tool_length_m=0.25)
+    np.testing.assert_allclose(np.degrees(robot.upper_limits_rad), [177, 94, 174, 137, 255, 165, 255], atol=1e-6)
+    np.testing.assert_allclose(robot.compute_hand_pose(np.zeros(7))[0][2], 0.317 + 0.45 + 0.48 + 0.07 + 0.25)
+    q = random_configurations(robot, 1, seed=3)[0]
+    _, tcp, _ = dh_forward_kinematics(q, tool_length_m=0.25)
+    np.testing.assert_allclose(robot.compute_hand_pose(q)[0], tcp, atol=1e-12)
+    with pytest.raises(ValueError, match="tool_length_m applies to the pa10 only"):
+        load_robot("planar4_025", tool_length_m=0.1)
+
+
+@pytest.mark.parametrize("name", ["planar4_025", "planar7_025", "pa10"])
+def test_link_point_jacobians_against_finite_differences(name):
+    robot = load_robot(name)
+    step = 1e-6
+    for q in random_configurations(robot, 10, seed=4):
+        jacobians = robot.compute_link_point_jacobians(q)
+        numeric = np.empty_like(jacobians)
+        for j in range(robot.nq):
+            dq = np.zeros(robot.nq)
+            dq[j] = step
+            numeric[:, :, j] = (robot.compute_link_points(q + dq) - robot.compute_link_points(q - dq)) / (2 * step)
+        np.testing.assert_allclose(jacobians, numeric, atol=1e-8)
+        # Tip of link i depends on joints 1..i only (ALGORITHMS.md notation).
+        for i in range(robot.nq):
+            assert np.all(jacobians[i, :, i:] == 0.0)
+
+
+@pytest.mark.parametrize("name", ["planar4_025", "pa10"])
+def test_task_jacobian_against_finite_differences_of_task_error(name):
+    # The task error's derivative is -J_n, so its finite differences check J_n, including the
+    # approach rows, without sharing any code with the analytic Jacobian.
+    robot = load_robot(name)
+    step = 1e-6
+    for q in random_configurations(robot, 10, seed=5):
+        position, rotation = robot.compute_hand_pose(q)
+        target = HandTarget(position, rotation[:, 2])
+        numeric = np.empty((robot.task_dimension, robot.nq))
+        for j in range(robot.nq):
+            dq = np.zeros(robot.nq)
+            dq[j] = step
+            numeric[:, j] = -(robot.compute_task_error(q + dq, target) - robot.compute_task_error(q - dq, target)) / (2 * step)
+        np.testing.assert_allclose(robot.compute_task_jacobian(q), numeric, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["planar4_100", "planar7_025", "pa10"])
+def test_batched_kinematics_equal_pinocchio(name):
+    robot = load_robot(name)
+    configurations = random_configurations(robot, 64, seed=6)
+    state = robot.compute_chain_state(configurations)
+    jacobians = robot.kinematics.compute_link_point_jacobians(state)
+    task_jacobians = robot.compute_batch_task_jacobians(state)
+    for b, q in enumerate(configurations):
+        np.testing.assert_allclose(state.link_points_m[b], robot.compute_link_points(q), atol=1e-9)
+        np.testing.assert_allclose(jacobians[b], robot.compute_link_point_jacobians(q), atol=1e-9)
+        np.testing.assert_allclose(task_jacobians[b], robot.compute_task_jacobian(q), atol=1e-9)
+        np.testing.assert_allclose(state.hand_rotation[b], robot.compute_hand_pose(q)[1], atol=1e-9)
+
+
+def test_collision_model_capsules_follow_the_links(pa10):
+    import pinocchio as pin
+
+    geometry = pa10.build_collision_model(link_radius_m=0.05)
+    names = [obj.name for obj in geometry.geometryObjects]
+    # Links 2, 4 and 6 have zero length in the DH model (coincident joint origins).
+    assert names == ["link1_capsule", "link3_capsule", "link5_capsule", "link7_capsule"]
+    q = random_configurations(pa10, 1, seed=7)[0]
+    geometry_data = pin.GeometryData(geometry)
+    pin.updateGeometryPlacements(pa10.model, pa10.data, geometry, geometry_data, q)
+    points = pa10.compute_link_points(q)
+    for index, obj in enumerate(geometry.geometryObjects):
+        link = int(obj.name[4])
+        placement = geometry_data.oMg[index]
+        half_length = obj.geometry.halfLength
+        assert obj.geometry.radius == 0.05
+        np.testing.assert_allclose(placement.act(np.array([0, 0, -half_length])), points[link - 1], atol=1e-12)
+        np.testing.assert_allclose(placement.act(np.array([0, 0, half_length])), points[link], atol=1e-12)
