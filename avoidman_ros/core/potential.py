@@ -150,7 +150,8 @@ class ObstaclePotential:
 
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
         """U ≤ 0 for each configuration of the batch, (B,)."""
-        return -np.sum(self.firas.compute_value(clearances.clearance_m), axis=(-2, -1))
+        # 0.0 - x rather than -x: no "-0" in reports when nothing is near.
+        return 0.0 - np.sum(self.firas.compute_value(clearances.clearance_m), axis=(-2, -1))
 
     def compute_potential_gradient(self, clearances: LinkClearances, link_point_jacobians: np.ndarray) -> np.ndarray:
         """∂U/∂q, (B, n).
@@ -211,6 +212,6 @@ class JointLimitBarrier:
         upper_margin = self.upper_limits_rad - q
         lower_value, lower_slope = firas.compute_value_and_derivative(lower_margin)
         upper_value, upper_slope = firas.compute_value_and_derivative(upper_margin)
-        value = -np.sum(lower_value + upper_value, axis=-1)
+        value = 0.0 - np.sum(lower_value + upper_value, axis=-1)
         gradient = -(lower_slope - upper_slope)
         return value, gradient

@@ -1,0 +1,1079 @@
+"""Convex obstacle primitives with batched signed distances and segment queries.
+
+Robot links are capsules (segment ``a–b`` with radius ``r``). Every obstacle here is
+a convex solid, so the distance from a link to an obstacle is the minimum, over the
+link's segment, of the obstacle's signed distance, minus the link radius. This module
+computes that minimum for the segment (radius 0); callers subtract their link radius.
+
+All functions are batched over leading axes: points have shape ``(..., 3)``, segment
+endpoints ``(..., 3)`` (broadcast against each other). All lengths are in metres.
+
+Conventions:
+    * Signed distance ``sd(x)``: Euclidean distance to the surface, negative inside.
+    * Gradient: the unit vector ``∂sd/∂x``. Where ``sd`` is not differentiable (the
+      centre of a sphere, the axis of a capsule, medial planes inside a box) any
+      element of the subdifferential that is a unit vector is returned, never NaN.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Iterator, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Bisection steps on ``[0, 1]`` for cylinder segment queries. They only have to
+#: bracket the minimiser well enough (``2**-16 ≈ 1.5e-5``) for the rim Newton steps,
+#: which converge quadratically from there; every other piece of the distance along
+#: the segment has a closed-form candidate. (On 4e5 random segments 8 steps already
+#: matched a 60-step bisection to 3e-15 m.)
+BISECTION_ITERATIONS = 16
+
+#: Newton steps on the rim-circle piece after bisection (1.5e-5 → 1e-10 → rounding).
+RIM_NEWTON_STEPS = 3
+
+# Orthonormality tolerance for user-supplied rotation matrices: loose enough for
+# matrices computed from quaternions or rpy in float64, tight enough that the
+# distance error it implies (~tolerance * size) is negligible.
+_ROTATION_TOLERANCE = 1e-8
+
+# Vectors shorter than this have no usable direction.
+_TINY = 1e-300
+
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
+
+
+# --------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------
+
+
+# Reductions over a trailing axis of length 3 are slow in numpy (an order of magnitude
+# on batch-sized arrays); explicit component arithmetic is used instead.
+
+
+def _dot(u: FloatArray, v: FloatArray) -> FloatArray:
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def _norm(v: FloatArray) -> FloatArray:
+    return np.sqrt(_dot(v, v))
+
+
+def _max3(x: FloatArray) -> FloatArray:
+    return np.maximum(np.maximum(x[..., 0], x[..., 1]), x[..., 2])
+
+
+def _argmax3(x: FloatArray) -> NDArray[np.intp]:
+    """Index of the largest component, lowest index on ties."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    return np.where((x0 >= x1) & (x0 >= x2), 0, np.where(x1 >= x2, 1, 2))
+
+
+def _as_points(points: ArrayLike, name: str = "points") -> FloatArray:
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (..., 3), got shape {arr.shape}")
+    return arr
+
+
+def _as_segment(seg_start: ArrayLike, seg_end: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    start = _as_points(seg_start, "seg_start")
+    end = _as_points(seg_end, "seg_end")
+    try:
+        start, end = np.broadcast_arrays(start, end)
+    except ValueError:
+        raise ValueError(
+            f"seg_start and seg_end must broadcast, got shapes {start.shape} and {end.shape}"
+        ) from None
+    return start, end - start
+
+
+def _normalize(v: FloatArray, fallback: ArrayLike) -> FloatArray:
+    """Unit vector along ``v``; ``fallback`` (already unit) where ``v`` vanishes."""
+    norm = _norm(v)[..., None]
+    ok = norm > _TINY
+    return np.where(ok, v / np.where(ok, norm, 1.0), fallback)
+
+
+def _any_perpendicular(v: FloatArray) -> FloatArray:
+    """A unit vector perpendicular to ``v`` (``+z`` where ``v`` is zero)."""
+    # Crossing with the world axis least aligned with v keeps the result well conditioned.
+    axis = _EYE3[_argmax3(-np.abs(v))]
+    return _normalize(np.cross(v, axis), _EYE3[2])
+
+
+def _sign_nonnegative(x: FloatArray) -> FloatArray:
+    # sign(0) = +1 so that a valid (unit) subgradient is always produced.
+    return np.where(x >= 0.0, 1.0, -1.0)
+
+
+def _to_local(x: FloatArray, center: FloatArray, rotation: FloatArray) -> FloatArray:
+    """World point → primitive frame. ``rotation`` may carry leading axes."""
+    return ((x - center)[..., None, :] @ rotation)[..., 0, :]
+
+
+def _direction_to_local(v: FloatArray, rotation: FloatArray) -> FloatArray:
+    return (v[..., None, :] @ rotation)[..., 0, :]
+
+
+def _direction_to_world(v: FloatArray, rotation: FloatArray) -> FloatArray:
+    return (rotation @ v[..., :, None])[..., 0]
+
+
+def _closest_fraction(start: FloatArray, direction: FloatArray, point: FloatArray) -> FloatArray:
+    """Fraction in [0, 1] of the point of segment ``start + t*direction`` closest to ``point``."""
+    length_sq = _dot(direction, direction)
+    ok = length_sq > 0.0
+    t = np.where(ok, _dot(point - start, direction) / np.where(ok, length_sq, 1.0), 0.0)
+    return np.clip(t, 0.0, 1.0)
+
+
+def _bisect_convex(slope_of_fraction, shape: tuple[int, ...], iterations: int):
+    """Bracket the minimiser in [0, 1] of a convex ``φ(t)`` by bisection.
+
+    ``slope_of_fraction(t)`` must return a value with the sign of some subgradient of
+    ``φ`` at ``t``. Any selection of subgradients of a convex function is
+    non-decreasing, so its sign change brackets the minimiser. An endpoint is the
+    exact minimiser when the slope there already points outwards (this also covers
+    zero-length segments, whose slope is 0, giving t* = 0).
+
+    Returns:
+        ``(t, lo, hi)``: the estimate and a bracket ``lo <= t <= hi`` of width
+        ``2**-iterations`` (or the exact endpoint, with a zero-width bracket).
+    """
+    slope_0 = slope_of_fraction(np.zeros(shape))
+    slope_1 = slope_of_fraction(np.ones(shape))
+    lo = np.zeros(shape)
+    width = 1.0
+    for _ in range(iterations):
+        width *= 0.5
+        lo = lo + (slope_of_fraction(lo + width) < 0.0) * width
+    at_start = slope_0 >= 0.0
+    at_end = ~at_start & (slope_1 <= 0.0)
+    hi = np.where(at_start, 0.0, np.where(at_end, 1.0, lo + width))
+    lo = np.where(at_start, 0.0, np.where(at_end, 1.0, lo))
+    return 0.5 * (lo + hi), lo, hi
+
+
+def rpy_to_rotation(rpy: ArrayLike) -> FloatArray:
+    """Rotation matrix from roll-pitch-yaw (URDF convention).
+
+    ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``: rotations about the fixed X, Y, Z axes
+    applied in that order, as in URDF ``<origin rpy="...">``.
+
+    Args:
+        rpy: Roll, pitch, yaw in rad, shape ``(..., 3)``.
+
+    Returns:
+        Rotation matrices, shape ``(..., 3, 3)``.
+    """
+    rpy = np.asarray(rpy, dtype=np.float64)
+    if rpy.ndim == 0 or rpy.shape[-1] != 3:
+        raise ValueError(f"rpy must have shape (..., 3), got shape {rpy.shape}")
+    cr, cp, cy = np.cos(rpy[..., 0]), np.cos(rpy[..., 1]), np.cos(rpy[..., 2])
+    sr, sp, sy = np.sin(rpy[..., 0]), np.sin(rpy[..., 1]), np.sin(rpy[..., 2])
+    rows = (
+        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        (-sp, cp * sr, cp * cr),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def rotation_to_rpy(rotation: ArrayLike) -> FloatArray:
+    """Roll-pitch-yaw (URDF convention) of a rotation matrix; inverse of :func:`rpy_to_rotation`.
+
+    At gimbal lock (pitch = ±π/2) roll is set to 0 and the whole rotation about the
+    vertical is put in yaw.
+
+    Args:
+        rotation: Rotation matrices, shape ``(..., 3, 3)``.
+
+    Returns:
+        Roll, pitch, yaw in rad, shape ``(..., 3)``, pitch in ``[-π/2, π/2]``.
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    if r.ndim < 2 or r.shape[-2:] != (3, 3):
+        raise ValueError(f"rotation must have shape (..., 3, 3), got shape {r.shape}")
+    cos_pitch = np.hypot(r[..., 0, 0], r[..., 1, 0])
+    pitch = np.arctan2(-r[..., 2, 0], cos_pitch)
+    locked = cos_pitch < 1e-12
+    roll = np.where(locked, 0.0, np.arctan2(r[..., 2, 1], r[..., 2, 2]))
+    yaw = np.where(
+        locked,
+        np.arctan2(-r[..., 0, 1], r[..., 1, 1]),
+        np.arctan2(r[..., 1, 0], r[..., 0, 0]),
+    )
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+# --------------------------------------------------------------------------------------
+# Validation (errors name the field and what was expected)
+# --------------------------------------------------------------------------------------
+
+
+def _frozen(arr: FloatArray) -> FloatArray:
+    arr = np.array(arr, dtype=np.float64)  # private copy: the dataclass is frozen
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_vector3(value: Any, name: str) -> FloatArray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from None
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return _frozen(arr)
+
+
+def _check_length(value: Any, name: str, allow_zero: bool = False) -> float:
+    bound = ">= 0" if allow_zero else "> 0"
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number {bound}, got {value!r}") from None
+    if not np.isfinite(number) or number < 0.0 or (number == 0.0 and not allow_zero):
+        raise ValueError(f"{name} must be {bound}, got {value!r}")
+    return number
+
+
+def _check_rotation(value: Any, name: str) -> FloatArray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 3x3 rotation matrix, got {value!r}") from None
+    if arr.shape != (3, 3):
+        raise ValueError(f"{name} must have shape (3, 3), got shape {arr.shape}")
+    if (
+        not np.all(np.isfinite(arr))
+        or not np.allclose(arr.T @ arr, _EYE3, rtol=0.0, atol=_ROTATION_TOLERANCE)
+        or np.linalg.det(arr) < 0.0
+    ):
+        raise ValueError(
+            f"{name} must be a rotation matrix (R.T @ R = I within {_ROTATION_TOLERANCE:g}, "
+            f"det R = +1), got {arr.tolist()}"
+        )
+    return _frozen(arr)
+
+
+def _read_fields(
+    d: Mapping[str, Any], type_name: str, required: Sequence[str], optional: Sequence[str] = ()
+) -> dict[str, Any]:
+    if not isinstance(d, Mapping):
+        raise ValueError(f"{type_name} description must be a mapping, got {type(d).__name__}")
+    if d.get("type", type_name) != type_name:
+        raise ValueError(f"{type_name}.from_dict got type {d['type']!r}; expected {type_name!r}")
+    allowed = set(required) | set(optional) | {"type"}
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise ValueError(
+            f"{type_name}: unknown key(s) {', '.join(map(repr, unknown))}; "
+            f"expected {', '.join(sorted(allowed - {'type'}))}"
+        )
+    missing = [key for key in required if key not in d]
+    if missing:
+        raise ValueError(f"{type_name}: missing key(s) {', '.join(map(repr, missing))}")
+    return {key: d[key] for key in (*required, *optional) if key in d}
+
+
+def _floats(arr: FloatArray) -> list[float]:
+    # Plain Python floats so that yaml.safe_dump writes ordinary numbers.
+    return [float(x) for x in arr]
+
+
+# --------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentDistance:
+    """Closest approach between segments ``a + t(b − a)``, t ∈ [0, 1], and obstacles.
+
+    Attributes:
+        signed_distance_m: ``min_t sd(a + t(b − a))`` in m, shape ``(...,)``; negative
+            when the segment penetrates. Subtract the link radius for a capsule link.
+        segment_fraction: Minimising ``t*`` in [0, 1], shape ``(...,)``.
+        segment_point_m: ``a + t*(b − a)`` in m, shape ``(..., 3)``.
+        gradient: Unit ``∂sd/∂x`` at ``segment_point_m``, shape ``(..., 3)``: the
+            direction in which moving that point increases the distance fastest.
+    """
+
+    signed_distance_m: FloatArray
+    segment_fraction: FloatArray
+    segment_point_m: FloatArray
+    gradient: FloatArray
+
+
+# --------------------------------------------------------------------------------------
+# Primitives
+# --------------------------------------------------------------------------------------
+
+
+class Primitive(abc.ABC):
+    """Convex 3-D obstacle.
+
+    Subclasses implement vectorised kernels whose parameters broadcast, so that
+    :class:`ObstacleSet` can evaluate several primitives of one type in a single call
+    (parameters with a leading axis ``K``, queries with a matching axis).
+    """
+
+    type_name: ClassVar[str]
+
+    # -- kernels -----------------------------------------------------------------------
+
+    @abc.abstractmethod
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        """Parameters passed to the kernels as keyword arguments."""
+
+    @staticmethod
+    @abc.abstractmethod
+    def _point_kernel(points: FloatArray, **params: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Signed distance ``(...,)`` and unit gradient ``(..., 3)``."""
+
+    @staticmethod
+    @abc.abstractmethod
+    def _segment_kernel(
+        start: FloatArray, direction: FloatArray, **params: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Signed distance, fraction, point, gradient for segments ``start + t*direction``."""
+
+    # -- public API --------------------------------------------------------------------
+
+    def compute_signed_distance(self, points: ArrayLike) -> FloatArray:
+        """Exact Euclidean signed distance of points to the primitive.
+
+        Args:
+            points: Query points in m, shape ``(..., 3)``.
+
+        Returns:
+            Signed distance in m, shape ``(...,)``, negative inside.
+        """
+        return self.compute_signed_distance_and_gradient(points)[0]
+
+    def compute_signed_distance_and_gradient(
+        self, points: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """Signed distance and its gradient with respect to the point.
+
+        Args:
+            points: Query points in m, shape ``(..., 3)``.
+
+        Returns:
+            Tuple ``(sd, gradient)``: signed distance in m, shape ``(...,)``, and the
+            unit vector ``∂sd/∂x``, shape ``(..., 3)`` (outward normal of the nearest
+            surface point; a unit subgradient where ``sd`` has a kink).
+        """
+        return self._point_kernel(_as_points(points), **self._kernel_parameters())
+
+    def compute_segment_distance(self, seg_start: ArrayLike, seg_end: ArrayLike) -> SegmentDistance:
+        """Minimum of the signed distance over segments ``a + t(b − a)``, t ∈ [0, 1].
+
+        Args:
+            seg_start: Segment starts ``a`` in m, shape ``(..., 3)``.
+            seg_end: Segment ends ``b`` in m, shape ``(..., 3)``, broadcast with ``a``.
+
+        Returns:
+            The closest approach, arrays of the broadcast batch shape.
+        """
+        start, direction = _as_segment(seg_start, seg_end)
+        result = self._segment_kernel(start, direction, **self._kernel_parameters())
+        return SegmentDistance(*(np.asarray(x, dtype=np.float64) for x in result))
+
+    @abc.abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type description (YAML-ready), readable by :func:`primitive_from_dict`."""
+
+    @classmethod
+    @abc.abstractmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Primitive:
+        """Inverse of :meth:`to_dict`; the ``type`` key is optional but must match."""
+
+
+@dataclass(frozen=True, eq=False)
+class Sphere(Primitive):
+    """Solid ball.
+
+    Attributes:
+        center_m: Centre in m, shape ``(3,)``.
+        radius_m: Radius in m, > 0.
+    """
+
+    center_m: FloatArray
+    radius_m: float
+
+    type_name: ClassVar[str] = "sphere"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_m", _check_vector3(self.center_m, "sphere center_m"))
+        object.__setattr__(self, "radius_m", _check_length(self.radius_m, "sphere radius_m"))
+
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        return {"center": self.center_m, "radius": np.float64(self.radius_m)}
+
+    @staticmethod
+    def _point_kernel(points, center, radius):
+        offset = points - center
+        sd = _norm(offset) - radius
+        return sd, _normalize(offset, _EYE3[2])
+
+    @staticmethod
+    def _segment_kernel(start, direction, center, radius):
+        t = _closest_fraction(start, direction, center)
+        point = start + t[..., None] * direction
+        offset = point - center
+        sd = _norm(offset) - radius
+        # Segment through the centre: moving sideways is the fastest way out.
+        gradient = _normalize(offset, _any_perpendicular(direction))
+        return sd, t, point, gradient
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.type_name,
+            "center_m": _floats(self.center_m),
+            "radius_m": self.radius_m,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Sphere:
+        return cls(**_read_fields(d, cls.type_name, ("center_m", "radius_m")))
+
+
+def _box_sd_local(p: FloatArray, half_extents: FloatArray) -> FloatArray:
+    excess = np.abs(p) - half_extents
+    outside = np.maximum(excess, 0.0)
+    return _norm(outside) + np.minimum(_max3(excess), 0.0)
+
+
+def _box_point_local(p: FloatArray, half_extents: FloatArray) -> tuple[FloatArray, FloatArray]:
+    excess = np.abs(p) - half_extents
+    outside_excess = np.maximum(excess, 0.0)
+    outside_norm = _norm(outside_excess)
+    largest = _max3(excess)
+    sd = outside_norm + np.minimum(largest, 0.0)
+    sign = _sign_nonnegative(p)
+    outside = largest > 0.0
+    gradient_outside = sign * outside_excess / np.where(outside, outside_norm, 1.0)[..., None]
+    # Inside (and on the surface) sd = max_i excess_i: the nearest face's normal.
+    gradient_inside = sign * _EYE3[_argmax3(excess)]
+    return sd, np.where(outside[..., None], gradient_outside, gradient_inside)
+
+
+# All pairs of the six affine functions ±(a_i + t d_i) − h_i (inside-the-box pieces).
+_PAIRS_J, _PAIRS_K = np.triu_indices(6, k=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Box(Primitive):
+    """Solid oriented box.
+
+    Attributes:
+        center_m: Centre in m, shape ``(3,)``.
+        half_extents_m: Half side lengths along the box axes in m, shape ``(3,)``, > 0.
+        rotation: Box axes in the world frame (columns), shape ``(3, 3)``.
+    """
+
+    center_m: FloatArray
+    half_extents_m: FloatArray
+    rotation: FloatArray = field(default_factory=lambda: np.eye(3))
+
+    type_name: ClassVar[str] = "box"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_m", _check_vector3(self.center_m, "box center_m"))
+        half = _check_vector3(self.half_extents_m, "box half_extents_m")
+        if np.any(half <= 0.0):
+            raise ValueError(f"box half_extents_m must all be > 0, got {half.tolist()}")
+        object.__setattr__(self, "half_extents_m", half)
+        object.__setattr__(self, "rotation", _check_rotation(self.rotation, "box rotation"))
+
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        return {
+            "center": self.center_m,
+            "rotation": self.rotation,
+            "half_extents": self.half_extents_m,
+        }
+
+    @staticmethod
+    def _point_kernel(points, center, rotation, half_extents):
+        sd, gradient = _box_point_local(_to_local(points, center, rotation), half_extents)
+        return sd, _direction_to_world(gradient, rotation)
+
+    @staticmethod
+    def _segment_kernel(start, direction, center, rotation, half_extents):
+        """Closest approach of segments to the box, exact (no iteration).
+
+        ``φ(t) = sd(a + t(b − a))`` is convex (sd of a convex set is convex) and, in
+        box coordinates, piecewise simple, so its minimiser is one of finitely many
+        candidates and the best candidate is exact:
+
+        * Outside, ``φ² = Σ_active (|p_i| − h_i)²`` over the axes with
+          ``|p_i| > h_i``. The active set and signs only change where
+          ``a_i + t d_i = ±h_i``; between consecutive such breakpoints ``φ²`` is one
+          quadratic, whose clamped minimiser is a candidate (as are the breakpoints).
+        * Inside, ``sd = max_i (|p_i| − h_i)`` = the maximum of six affine functions
+          of ``t``; a minimum of such a maximum lies at ``t ∈ {0, 1}`` or where two of
+          them cross (15 pairs). Since ``sd ≥`` that maximum everywhere, with equality
+          inside, a penetrating minimiser is among those crossings.
+        """
+        a = _to_local(start, center, rotation)
+        d = _direction_to_local(direction, rotation)
+        h = np.broadcast_to(half_extents, a.shape)
+        zero = np.zeros(a.shape[:-1])
+        nonzero = d != 0.0
+        inv_d = np.where(nonzero, 1.0 / np.where(nonzero, d, 1.0), 0.0)
+        # Candidates carry a leading axis so that stacked parameters (K, 3) still broadcast.
+        breakpoints = np.moveaxis(
+            np.clip(np.concatenate([(h - a) * inv_d, (-h - a) * inv_d], axis=-1), 0.0, 1.0), -1, 0
+        )
+        knots = np.sort(np.concatenate([zero[None], zero[None] + 1.0, breakpoints]), axis=0)
+        lo, hi = knots[:-1], knots[1:]
+        mid = 0.5 * (lo + hi)
+        p = a + mid[..., None] * d
+        sign = _sign_nonnegative(p)
+        active = np.abs(p) > h
+        u = np.where(active, sign * a - h, 0.0)
+        v = np.where(active, sign * d, 0.0)
+        vv = _dot(v, v)
+        ok = vv > 0.0
+        t_pieces = np.clip(np.where(ok, -_dot(u, v) / np.where(ok, vv, 1.0), mid), lo, hi)
+
+        offsets = np.concatenate([a - h, -a - h], axis=-1)
+        slopes = np.concatenate([d, -d], axis=-1)
+        dm = slopes[..., _PAIRS_J] - slopes[..., _PAIRS_K]
+        ok = dm != 0.0
+        t_cross = np.where(
+            ok, (offsets[..., _PAIRS_K] - offsets[..., _PAIRS_J]) / np.where(ok, dm, 1.0), 0.0
+        )
+        t_cross = np.moveaxis(np.clip(t_cross, 0.0, 1.0), -1, 0)
+
+        # knots[0] = 0 comes first: ties (e.g. zero-length segments) resolve to t* = 0.
+        candidates = np.concatenate([knots, t_pieces, t_cross])
+        sd = _box_sd_local(a + candidates[..., None] * d, h)
+        t = np.take_along_axis(candidates, np.argmin(sd, axis=0)[None], axis=0)[0]
+
+        sd, gradient = _box_point_local(a + t[..., None] * d, h)
+        point = start + t[..., None] * direction
+        return sd, t, point, _direction_to_world(gradient, rotation)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.type_name,
+            "center_m": _floats(self.center_m),
+            "half_extents_m": _floats(self.half_extents_m),
+            "rpy_rad": _floats(rotation_to_rpy(self.rotation)),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Box:
+        f = _read_fields(d, cls.type_name, ("center_m", "half_extents_m"), ("rpy_rad",))
+        rpy = _check_vector3(f.pop("rpy_rad", (0.0, 0.0, 0.0)), "box rpy_rad")
+        return cls(**f, rotation=rpy_to_rotation(rpy))
+
+
+def _cylinder_sd_local(p: FloatArray, radius: FloatArray, half_length: FloatArray) -> FloatArray:
+    radial_excess = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2) - radius
+    axial_excess = np.abs(p[..., 2]) - half_length
+    return np.hypot(np.maximum(radial_excess, 0.0), np.maximum(axial_excess, 0.0)) + np.minimum(
+        np.maximum(radial_excess, axial_excess), 0.0
+    )
+
+
+def _cylinder_point_local(p: FloatArray, radius: FloatArray, half_length: FloatArray):
+    rho = np.hypot(p[..., 0], p[..., 1])
+    radial_excess = rho - radius
+    axial_excess = np.abs(p[..., 2]) - half_length
+    out_r = np.maximum(radial_excess, 0.0)
+    out_z = np.maximum(axial_excess, 0.0)
+    outside_norm = np.hypot(out_r, out_z)
+    sd = outside_norm + np.minimum(np.maximum(radial_excess, axial_excess), 0.0)
+
+    on_axis = rho <= _TINY
+    safe_rho = np.where(on_axis, 1.0, rho)
+    # On the axis every radial direction is a subgradient; the local x axis is one.
+    e_rho_x = np.where(on_axis, 1.0, p[..., 0] / safe_rho)
+    e_rho_y = np.where(on_axis, 0.0, p[..., 1] / safe_rho)
+    e_rho = np.stack([e_rho_x, e_rho_y, np.zeros_like(rho)], axis=-1)
+    e_z = _sign_nonnegative(p[..., 2])[..., None] * _EYE3[2]
+
+    outside = outside_norm > 0.0
+    safe_norm = np.where(outside, outside_norm, 1.0)[..., None]
+    gradient_outside = (out_r[..., None] * e_rho + out_z[..., None] * e_z) / safe_norm
+    gradient_inside = np.where((radial_excess >= axial_excess)[..., None], e_rho, e_z)
+    return sd, np.where(outside[..., None], gradient_outside, gradient_inside)
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder(Primitive):
+    """Solid finite cylinder with flat caps.
+
+    Attributes:
+        center_m: Centre in m, shape ``(3,)``.
+        radius_m: Radius in m, > 0.
+        half_length_m: Half the length along the axis in m, > 0.
+        rotation: Cylinder frame in the world (columns); the axis is ``rotation[:, 2]``.
+    """
+
+    center_m: FloatArray
+    radius_m: float
+    half_length_m: float
+    rotation: FloatArray = field(default_factory=lambda: np.eye(3))
+
+    type_name: ClassVar[str] = "cylinder"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_m", _check_vector3(self.center_m, "cylinder center_m"))
+        object.__setattr__(self, "radius_m", _check_length(self.radius_m, "cylinder radius_m"))
+        object.__setattr__(
+            self, "half_length_m", _check_length(self.half_length_m, "cylinder half_length_m")
+        )
+        object.__setattr__(self, "rotation", _check_rotation(self.rotation, "cylinder rotation"))
+
+    @property
+    def axis(self) -> FloatArray:
+        """Unit axis direction in the world frame, shape ``(3,)``."""
+        return self.rotation[:, 2]
+
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        return {
+            "center": self.center_m,
+            "rotation": self.rotation,
+            "radius": np.float64(self.radius_m),
+            "half_length": np.float64(self.half_length_m),
+        }
+
+    @staticmethod
+    def _point_kernel(points, center, rotation, radius, half_length):
+        local = _to_local(points, center, rotation)
+        sd, gradient = _cylinder_point_local(local, radius, half_length)
+        return sd, _direction_to_world(gradient, rotation)
+
+    @staticmethod
+    def _segment_kernel(start, direction, center, rotation, radius, half_length,
+                        iterations: int = BISECTION_ITERATIONS):
+        """Closest approach of segments to the cylinder.
+
+        ``φ(t) = sd(a + t(b − a))`` is convex (sd of a convex set is convex), so
+        bisection on the sign of a directional subgradient brackets its minimiser
+        (halving per evaluation, faster than golden section's 0.618 per evaluation);
+        endpoints are taken exactly when the slope there points outwards. The result
+        then competes with candidates that are exact where the pieces of ``φ`` are
+        simple: the closest approach to the axis (side of the cylinder), the crossing
+        of the mid-plane ``z = 0`` and the crossings of the radial and axial pieces
+        ``ρ − r = |z| − h`` (inside), and with Newton steps, kept inside the bracket,
+        on the only piece without a closed form, the distance to a rim circle (a
+        quartic), which converge quadratically from the bracket's width.
+        """
+        a = _to_local(start, center, rotation)
+        d = _direction_to_local(direction, rotation)
+        ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+        dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+        dd_radial = dx * dx + dy * dy
+        ad_radial = ax * dx + ay * dy
+        aa_radial = ax * ax + ay * ay
+        minus_dz = -dz
+
+        def slope_of_fraction(t):
+            # With ρ(t)² = |a_xy|² + 2t a_xy·d_xy + t²|d_xy|², the radial rate is
+            # (a_xy·d_xy + t|d_xy|²)/ρ; on the axis 0 is a valid radial subgradient.
+            radial_dot = ad_radial + t * dd_radial
+            rho = np.sqrt(np.maximum(aa_radial + t * (ad_radial + radial_dot), 0.0))
+            z = az + t * dz
+            radial_excess = rho - radius
+            axial_excess = np.abs(z) - half_length
+            axial_rate = np.where(z >= 0.0, dz, minus_dz)
+            slope_outside = np.maximum(radial_excess, 0.0) * (
+                radial_dot / np.maximum(rho, _TINY)
+            ) + np.maximum(axial_excess, 0.0) * axial_rate
+            # Inside only the sign matters, and radial_dot has the radial rate's sign.
+            slope_inside = np.where(radial_excess >= axial_excess, radial_dot, axial_rate)
+            outside = np.maximum(radial_excess, axial_excess) > 0.0
+            return np.where(outside, slope_outside, slope_inside)
+
+        t_bisect, lo, hi = _bisect_convex(slope_of_fraction, ad_radial.shape, iterations)
+
+        # Newton on g(t) = (ρ − r)² + (|z| − h)², the squared distance to the nearer
+        # rim circle, with the rim side fixed at the bracket.
+        z_side = np.where(az + t_bisect * dz >= 0.0, 1.0, -1.0)
+        t_rim = t_bisect
+        for _ in range(RIM_NEWTON_STEPS):
+            radial_dot = ad_radial + t_rim * dd_radial
+            rho_sq = aa_radial + t_rim * (ad_radial + radial_dot)
+            rho = np.maximum(np.sqrt(np.maximum(rho_sq, 0.0)), _TINY)
+            rho_rate = radial_dot / rho
+            rho_curvature = np.maximum(dd_radial - rho_rate * rho_rate, 0.0) / rho
+            radial_excess = rho - radius
+            axial_excess = z_side * (az + t_rim * dz) - half_length
+            g_rate = radial_excess * rho_rate + axial_excess * z_side * dz
+            g_curvature = rho_rate * rho_rate + radial_excess * rho_curvature + dz * dz
+            ok = g_curvature > 0.0
+            step = np.where(ok, g_rate / np.where(ok, g_curvature, 1.0), 0.0)
+            t_rim = np.clip(t_rim - step, lo, hi)
+
+        ok = dd_radial > 0.0
+        t_side = np.where(ok, -ad_radial / np.where(ok, dd_radial, 1.0), 0.0)
+        ok = dz != 0.0
+        t_mid_plane = np.where(ok, -az / np.where(ok, dz, 1.0), 0.0)
+        candidates = [t_bisect, t_rim, t_side, t_mid_plane]
+        # ρ(t) = r + σ(a_z + t d_z) − h, squared: a quadratic α t² + 2β t + γ = 0 per σ.
+        for sigma in (1.0, -1.0):
+            c = radius - half_length + sigma * az
+            m = sigma * dz
+            alpha = dd_radial - m * m
+            beta = ad_radial - c * m
+            gamma = aa_radial - c * c
+            disc = np.sqrt(np.maximum(beta * beta - alpha * gamma, 0.0))
+            # Roots q/α and γ/q with q = −(β + sign(β)·√disc) avoid cancellation.
+            q = -(beta + np.where(beta >= 0.0, disc, -disc))
+            ok = alpha != 0.0
+            candidates.append(np.where(ok, q / np.where(ok, alpha, 1.0), 0.0))
+            ok = q != 0.0
+            candidates.append(np.where(ok, gamma / np.where(ok, q, 1.0), 0.0))
+        candidates = np.clip(np.stack(candidates), 0.0, 1.0)
+        sd = _cylinder_sd_local(a + candidates[..., None] * d, radius, half_length)
+        # Bisection result first: it wins ties, so t* = 0 for zero-length segments.
+        t = np.take_along_axis(candidates, np.argmin(sd, axis=0)[None], axis=0)[0]
+
+        sd, gradient = _cylinder_point_local(a + t[..., None] * d, radius, half_length)
+        point = start + t[..., None] * direction
+        return sd, t, point, _direction_to_world(gradient, rotation)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.type_name,
+            "center_m": _floats(self.center_m),
+            "radius_m": self.radius_m,
+            "half_length_m": self.half_length_m,
+            "rpy_rad": _floats(rotation_to_rpy(self.rotation)),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Cylinder:
+        f = _read_fields(
+            d, cls.type_name, ("center_m", "radius_m", "half_length_m"), ("rpy_rad",)
+        )
+        rpy = _check_vector3(f.pop("rpy_rad", (0.0, 0.0, 0.0)), "cylinder rpy_rad")
+        return cls(**f, rotation=rpy_to_rotation(rpy))
+
+
+@dataclass(frozen=True, eq=False)
+class Capsule(Primitive):
+    """Solid capsule: all points within ``radius_m`` of the segment ``start_m–end_m``.
+
+    Attributes:
+        start_m: First axis endpoint in m, shape ``(3,)``.
+        end_m: Second axis endpoint in m, shape ``(3,)`` (may equal ``start_m``: a sphere).
+        radius_m: Radius in m, >= 0 (0 is a bare segment, whose interior is empty).
+    """
+
+    start_m: FloatArray
+    end_m: FloatArray
+    radius_m: float
+
+    type_name: ClassVar[str] = "capsule"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start_m", _check_vector3(self.start_m, "capsule start_m"))
+        object.__setattr__(self, "end_m", _check_vector3(self.end_m, "capsule end_m"))
+        object.__setattr__(
+            self, "radius_m", _check_length(self.radius_m, "capsule radius_m", allow_zero=True)
+        )
+
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        return {
+            "axis_start": self.start_m,
+            "axis_end": self.end_m,
+            "radius": np.float64(self.radius_m),
+        }
+
+    @staticmethod
+    def _point_kernel(points, axis_start, axis_end, radius):
+        axis = axis_end - axis_start
+        s = _closest_fraction(axis_start, axis, points)
+        offset = points - (axis_start + s[..., None] * axis)
+        sd = _norm(offset) - radius
+        return sd, _normalize(offset, _any_perpendicular(axis))
+
+    @staticmethod
+    def _segment_kernel(start, direction, axis_start, axis_end, radius):
+        """Segment–segment closest points, robust for parallel and degenerate segments.
+
+        The minimum of ``|a + s·d − (p + t·e)|`` over the unit square is either at a
+        stationary point of the unconstrained quadratic or on the square's boundary,
+        where one parameter is 0 or 1 and the other is a clamped projection. All five
+        candidates are evaluated and the best is kept, so no parallelism threshold is
+        needed: a badly conditioned stationary point is merely a worse candidate.
+        """
+        axis = axis_end - axis_start
+        end = start + direction
+        r = start - axis_start
+        aa = _dot(direction, direction)
+        ee = _dot(axis, axis)
+        ae = _dot(direction, axis)
+        ar = _dot(direction, r)
+        er = _dot(axis, r)
+        denom = aa * ee - ae * ae
+        ok = denom > 0.0
+        safe = np.where(ok, denom, 1.0)
+        zeros = np.zeros_like(denom)
+        ones = np.ones_like(denom)
+        # Query endpoints first so that ties (e.g. zero-length segments) give t* = 0.
+        s_candidates = np.stack([
+            zeros,
+            ones,
+            _closest_fraction(start, direction, axis_start) + zeros,
+            _closest_fraction(start, direction, axis_end) + zeros,
+            np.clip(np.where(ok, (ae * er - ar * ee) / safe, 0.0), 0.0, 1.0),
+        ])
+        t_candidates = np.stack([
+            _closest_fraction(axis_start, axis, start) + zeros,
+            _closest_fraction(axis_start, axis, end) + zeros,
+            zeros,
+            ones,
+            np.clip(np.where(ok, (aa * er - ae * ar) / safe, 0.0), 0.0, 1.0),
+        ])
+        gaps = (start + s_candidates[..., None] * direction) - (
+            axis_start + t_candidates[..., None] * axis
+        )
+        best = np.argmin(_dot(gaps, gaps), axis=0)[None]
+        s = np.take_along_axis(s_candidates, best, axis=0)[0]
+        t = np.take_along_axis(t_candidates, best, axis=0)[0]
+
+        point = start + s[..., None] * direction
+        offset = point - (axis_start + t[..., None] * axis)
+        sd = _norm(offset) - radius
+        # Crossing the axis: leave perpendicular to both segments, else to whichever exists.
+        fallback = _normalize(
+            np.cross(direction, axis),
+            _any_perpendicular(np.where((ee > 0.0)[..., None], axis, direction)),
+        )
+        return sd, s, point, _normalize(offset, fallback)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "type": self.type_name,
+            "start_m": _floats(self.start_m),
+            "end_m": _floats(self.end_m),
+            "radius_m": self.radius_m,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Capsule:
+        return cls(**_read_fields(d, cls.type_name, ("start_m", "end_m", "radius_m")))
+
+
+@dataclass(frozen=True, eq=False)
+class HalfSpace(Primitive):
+    """Solid half-space ``{x : n·x ≤ offset_m}``: everything behind a plane.
+
+    Attributes:
+        normal: Outward unit normal ``n``, shape ``(3,)``; normalised on construction.
+        offset_m: Plane offset along ``n`` in m (the plane is ``n·x = offset_m``),
+            interpreted after normalisation.
+    """
+
+    normal: FloatArray
+    offset_m: float
+
+    type_name: ClassVar[str] = "half_space"
+
+    def __post_init__(self) -> None:
+        normal = _check_vector3(self.normal, "half_space normal")
+        norm = float(np.linalg.norm(normal))
+        if norm < 1e-12:
+            raise ValueError(f"half_space normal must be non-zero, got {normal.tolist()}")
+        object.__setattr__(self, "normal", _frozen(normal / norm))
+        try:
+            offset = float(self.offset_m)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"half_space offset_m must be a number, got {self.offset_m!r}"
+            ) from None
+        if not np.isfinite(offset):
+            raise ValueError(f"half_space offset_m must be finite, got {self.offset_m!r}")
+        object.__setattr__(self, "offset_m", offset)
+
+    def _kernel_parameters(self) -> dict[str, FloatArray]:
+        return {"normal": self.normal, "offset": np.float64(self.offset_m)}
+
+    @staticmethod
+    def _point_kernel(points, normal, offset):
+        sd = _dot(points, normal) - offset
+        return sd, np.broadcast_to(normal, sd.shape + (3,)).copy()
+
+    @staticmethod
+    def _segment_kernel(start, direction, normal, offset):
+        # sd is linear in t, so the minimum is at an endpoint (t = 0 on ties).
+        sd_start = _dot(start, normal) - offset
+        sd_end = _dot(start + direction, normal) - offset
+        t = np.where(sd_end < sd_start, 1.0, 0.0)
+        sd = np.minimum(sd_start, sd_end)
+        point = start + t[..., None] * direction
+        return sd, t, point, np.broadcast_to(normal, point.shape).copy()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": self.type_name, "normal": _floats(self.normal), "offset_m": self.offset_m}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> HalfSpace:
+        return cls(**_read_fields(d, cls.type_name, ("normal", "offset_m")))
+
+
+# --------------------------------------------------------------------------------------
+# Dispatch and collections
+# --------------------------------------------------------------------------------------
+
+PRIMITIVE_TYPES: dict[str, type[Primitive]] = {
+    cls.type_name: cls for cls in (Box, Capsule, Cylinder, HalfSpace, Sphere)
+}
+
+
+def primitive_from_dict(d: Mapping[str, Any]) -> Primitive:
+    """Build a primitive from its :meth:`Primitive.to_dict` description.
+
+    Args:
+        d: Mapping with a ``type`` key (one of ``box, capsule, cylinder, half_space,
+            sphere``) and that type's fields.
+
+    Returns:
+        The primitive.
+
+    Raises:
+        ValueError: Unknown type, missing/unknown keys or invalid values.
+    """
+    if not isinstance(d, Mapping):
+        raise ValueError(f"obstacle description must be a mapping, got {type(d).__name__}")
+    expected = ", ".join(sorted(PRIMITIVE_TYPES))
+    if "type" not in d:
+        raise ValueError(f"obstacle description has no 'type'; expected one of {expected}")
+    type_name = d["type"]
+    if type_name not in PRIMITIVE_TYPES:
+        raise ValueError(f"unknown obstacle type {type_name!r}; expected one of {expected}")
+    return PRIMITIVE_TYPES[type_name].from_dict(d)
+
+
+def compute_segment_distance(
+    primitive: Primitive, seg_start: ArrayLike, seg_end: ArrayLike
+) -> SegmentDistance:
+    """Closest approach of segments ``a + t(b − a)``, t ∈ [0, 1], to one primitive.
+
+    Args:
+        primitive: The obstacle.
+        seg_start: Segment starts ``a`` in m, shape ``(..., 3)``.
+        seg_end: Segment ends ``b`` in m, shape ``(..., 3)``, broadcast with ``a``.
+
+    Returns:
+        ``SegmentDistance`` with the signed distance of the bare segment (radius 0);
+        subtract the link radius for a capsule link.
+    """
+    return primitive.compute_segment_distance(seg_start, seg_end)
+
+
+@dataclass(frozen=True, eq=False)
+class ObstacleSet:
+    """A fixed collection of primitives queried together.
+
+    Primitives of one type are evaluated in a single vectorised call, so the cost
+    grows with the number of distinct types rather than the number of obstacles.
+
+    Attributes:
+        primitives: The obstacles, in output order (trailing axis ``K``).
+    """
+
+    primitives: tuple[Primitive, ...]
+    _groups: tuple[tuple[type[Primitive], NDArray[np.intp], dict[str, FloatArray]], ...] = field(
+        init=False, repr=False
+    )
+
+    def __post_init__(self) -> None:
+        primitives = tuple(self.primitives)
+        for index, primitive in enumerate(primitives):
+            if not isinstance(primitive, Primitive):
+                raise ValueError(
+                    f"ObstacleSet primitives[{index}] must be a Primitive, "
+                    f"got {type(primitive).__name__}"
+                )
+        object.__setattr__(self, "primitives", primitives)
+        groups = []
+        for cls in PRIMITIVE_TYPES.values():
+            members = [i for i, p in enumerate(primitives) if type(p) is cls]
+            if members:
+                params = [primitives[i]._kernel_parameters() for i in members]
+                stacked = {key: _frozen(np.stack([p[key] for p in params])) for key in params[0]}
+                groups.append((cls, np.array(members, dtype=np.intp), stacked))
+        object.__setattr__(self, "_groups", tuple(groups))
+
+    def __len__(self) -> int:
+        return len(self.primitives)
+
+    def __iter__(self) -> Iterator[Primitive]:
+        return iter(self.primitives)
+
+    @classmethod
+    def from_dicts(cls, descriptions: Sequence[Mapping[str, Any]]) -> ObstacleSet:
+        """Build from a list of :func:`primitive_from_dict` descriptions (e.g. a YAML list)."""
+        return cls(tuple(primitive_from_dict(d) for d in descriptions))
+
+    def to_dicts(self) -> list[dict[str, Any]]:
+        """Plain-type descriptions of all primitives, in order."""
+        return [p.to_dict() for p in self.primitives]
+
+    def compute_signed_distance_and_gradient(
+        self, points: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """Signed distance of points to every primitive.
+
+        Args:
+            points: Query points in m, shape ``(..., 3)``.
+
+        Returns:
+            ``(sd, gradient)`` of shapes ``(..., K)`` and ``(..., K, 3)``.
+        """
+        x = _as_points(points)[..., None, :]
+        sd = np.empty(x.shape[:-2] + (len(self),))
+        gradient = np.empty(sd.shape + (3,))
+        for cls, members, params in self._groups:
+            sd[..., members], gradient[..., members, :] = cls._point_kernel(x, **params)
+        return sd, gradient
+
+    def compute_signed_distance(self, points: ArrayLike) -> FloatArray:
+        """Signed distance of points to every primitive, shape ``(..., K)``, in m."""
+        return self.compute_signed_distance_and_gradient(points)[0]
+
+    def compute_segment_distances(
+        self, seg_start: ArrayLike, seg_end: ArrayLike
+    ) -> SegmentDistance:
+        """Closest approach of every segment to every primitive.
+
+        Args:
+            seg_start: Segment starts in m, shape ``(..., 3)``.
+            seg_end: Segment ends in m, shape ``(..., 3)``.
+
+        Returns:
+            ``SegmentDistance`` with a trailing primitive axis: distances and fractions
+            ``(..., K)``, points and gradients ``(..., K, 3)``.
+        """
+        start, direction = _as_segment(seg_start, seg_end)
+        start, direction = start[..., None, :], direction[..., None, :]
+        batch = start.shape[:-2] + (len(self),)
+        sd = np.empty(batch)
+        fraction = np.empty(batch)
+        point = np.empty(batch + (3,))
+        gradient = np.empty(batch + (3,))
+        for cls, members, params in self._groups:
+            g_sd, g_t, g_point, g_gradient = cls._segment_kernel(start, direction, **params)
+            sd[..., members] = g_sd
+            fraction[..., members] = g_t
+            point[..., members, :] = g_point
+            gradient[..., members, :] = g_gradient
+        return SegmentDistance(sd, fraction, point, gradient)

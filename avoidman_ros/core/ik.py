@@ -1,0 +1,1013 @@
+"""Redundancy parametrisations and closed-form inverse kinematics.
+
+The planner of ALGORITHMS §4 searches the redundancy of the arm for the configuration of highest
+AMSIP ("imaginary manipulators"). Searching raw joint angles wastes samples on configurations that
+do not reach the hand target, so the search runs over a *redundancy parametrisation*: a continuous
+parameter vector plus a discrete branch index, which closed-form inverse kinematics (IK) maps to a
+configuration that reaches the target exactly.
+
+Two parametrisations are provided:
+
+* :class:`PlanarRedundancy`: an n-link planar arm; the parameters are the first n − 2 joint angles
+  (the seeds' (q1, q2) for n = 4, 000 §VI) and the last two joints come from the 2-link IK, with
+  the elbow sign as the branch.
+* :class:`Pa10ArmAngleIK`: the PA10-7C S-R-S arm with the 5-D task (hand position + approach);
+  the parameter is the arm angle ψ of the elbow on its circle and the branch encodes the signs of
+  q2, q4, q6 (ALGORITHMS §7, Shimizu et al., IEEE T-RO 2008). The seeds' (q1, q2) view (002 §VI,
+  Fig. 17) is available on top of it.
+
+Everything is batched with a leading batch axis ``B``: the genetic algorithm evaluates 64–256
+parameter vectors per control period, so there is no Python loop over the batch. All lengths are in
+metres, angles in radians.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+ArrayLike = Union[np.ndarray, Sequence[float], float]
+
+TWO_PI = 2.0 * np.pi
+
+#: Angles within this distance of a joint limit count as inside it (rounding of the closed forms).
+LIMIT_TOLERANCE_RAD = 1e-12
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """Result of a batched inverse-kinematics evaluation.
+
+    Attributes:
+        configurations: ``(B, n)`` joint angles in rad. Rows where ``reachable`` is True hold the
+            exact geometric solution (wrapped into the joint-limit window where possible), even
+            when it violates the limits, so callers can measure the violation. Unreachable rows
+            hold a finite placeholder (``q_reference`` if given, else zeros); never NaN.
+        feasible: ``(B,)`` bool, an exact IK solution exists *and* is within the joint limits.
+        reachable: ``(B,)`` bool, a geometric IK solution exists (joint limits ignored).
+    """
+
+    configurations: np.ndarray
+    feasible: np.ndarray
+    reachable: np.ndarray
+
+
+def wrap_to_pi(angles: ArrayLike) -> np.ndarray:
+    r"""Wrap angles to :math:`(-\pi, \pi]`.
+
+    Args:
+        angles: Angles in rad, any shape.
+
+    Returns:
+        The equivalent angles in :math:`(-\pi, \pi]`, same shape.
+    """
+    angles = np.asarray(angles, dtype=float)
+    wrapped = np.mod(angles + np.pi, TWO_PI) - np.pi
+    # np.mod maps +pi to -pi; keep +pi so atan2-style outputs are unchanged by wrapping.
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+def wrap_into_limits(
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    anchor: Optional[np.ndarray] = None,
+    tolerance: float = LIMIT_TOLERANCE_RAD,
+) -> Tuple[np.ndarray, np.ndarray]:
+    r"""Choose, per joint, the representative of :math:`q \bmod 2\pi` inside the limits.
+
+    Revolute joints with a range of 2π or more (planar arms, PA10 E2/W2 at ±255°) have several
+    equivalent angles inside their window; the one closest to ``anchor`` is taken so that a
+    sequence of solutions stays continuous when the previous configuration is the anchor.
+
+    Args:
+        q: ``(B, n)`` joint angles in rad.
+        lower: ``(n,)`` lower limits in rad.
+        upper: ``(n,)`` upper limits in rad.
+        anchor: ``(B, n)`` or ``(n,)`` preferred angles in rad; defaults to ``q`` itself, which
+            keeps ``q`` whenever it is already inside the limits.
+        tolerance: Slack on the limits in rad.
+
+    Returns:
+        Tuple ``(q_wrapped, inside)``: ``(B, n)`` angles (unchanged where no representative is
+        inside the limits) and ``(B, n)`` bool, a representative is inside the limits.
+    """
+    q = np.asarray(q, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    anchor = q if anchor is None else np.broadcast_to(np.asarray(anchor, dtype=float), q.shape)
+    span = float(np.max(upper - lower)) if lower.size else 0.0
+    k_max = int(np.ceil(span / (2.0 * TWO_PI))) + 1
+    shifts = TWO_PI * np.arange(-k_max, k_max + 1, dtype=float)  # (K,)
+    # Start from the representative nearest the window centre so that the few shifts cover the
+    # whole window whatever the magnitude of q.
+    centre = 0.5 * (lower + upper)
+    base = q - TWO_PI * np.round((q - centre) / TWO_PI)
+    candidates = base[..., None] + shifts  # (B, n, K)
+    inside = (candidates >= lower[:, None] - tolerance) & (candidates <= upper[:, None] + tolerance)
+    distance = np.where(inside, np.abs(candidates - anchor[..., None]), np.inf)
+    best = np.argmin(distance, axis=-1)
+    chosen = np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0]
+    any_inside = inside.any(axis=-1)
+    return np.where(any_inside, chosen, q), any_inside
+
+
+class RedundancyParametrization(abc.ABC):
+    """Map (continuous redundancy parameters, discrete branch) to configurations reaching a target.
+
+    Attributes:
+        nq: Number of joints n.
+        parameter_dimension: Number d of continuous redundancy parameters.
+        parameter_lower: ``(d,)`` lower search bounds of the parameters.
+        parameter_upper: ``(d,)`` upper search bounds of the parameters.
+        branch_count: Number of discrete IK branches; branch indices are ``0..branch_count-1``.
+        lower_limits_rad: ``(n,)`` joint lower limits in rad.
+        upper_limits_rad: ``(n,)`` joint upper limits in rad.
+    """
+
+    nq: int
+    parameter_dimension: int
+    parameter_lower: np.ndarray
+    parameter_upper: np.ndarray
+    branch_count: int
+    lower_limits_rad: np.ndarray
+    upper_limits_rad: np.ndarray
+
+    @abc.abstractmethod
+    def compute_configurations(
+        self,
+        target,
+        parameters: np.ndarray,
+        branches: np.ndarray,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> IKSolution:
+        """Closed-form IK for a batch of (parameters, branch) pairs.
+
+        Args:
+            target: Hand task target (see the subclass); a single target or one per batch row.
+            parameters: ``(B, d)`` redundancy parameters.
+            branches: ``(B,)`` int branch indices (a scalar is broadcast).
+            q_reference: ``(n,)`` or ``(B, n)`` reference configuration in rad (typically the
+                current one): source of the free angles at singularities, anchor of the 2π
+                wrapping and placeholder of unreachable rows. Optional.
+
+        Returns:
+            The batched :class:`IKSolution`.
+        """
+
+    @abc.abstractmethod
+    def compute_parameters(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Inverse map: configurations to (parameters, branch).
+
+        Args:
+            q: ``(B, n)`` joint angles in rad.
+
+        Returns:
+            Tuple ``(parameters (B, d), branches (B,) int)`` such that
+            :meth:`compute_configurations` with ``q_reference=q`` gives back ``q``.
+        """
+
+    def compute_configuration(
+        self,
+        target,
+        parameters: ArrayLike,
+        branch: int,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> Tuple[np.ndarray, bool, bool]:
+        """Single-configuration view (B = 1) of :meth:`compute_configurations`.
+
+        Args:
+            target: A single hand task target.
+            parameters: ``(d,)`` redundancy parameters.
+            branch: Branch index.
+            q_reference: ``(n,)`` reference configuration in rad, optional.
+
+        Returns:
+            Tuple ``(q (n,), feasible, reachable)``.
+        """
+        parameters = np.asarray(parameters, dtype=float).reshape(1, self.parameter_dimension)
+        solution = self.compute_configurations(
+            target, parameters, np.array([int(branch)]), q_reference
+        )
+        return (
+            solution.configurations[0],
+            bool(solution.feasible[0]),
+            bool(solution.reachable[0]),
+        )
+
+    def sample_parameters(
+        self, rng: np.random.Generator, count: int
+    ) -> Tuple[np.ndarray, np.ndarray]:
+        """Draw parameters uniformly within their bounds and branches uniformly.
+
+        Args:
+            rng: Random generator.
+            count: Batch size B.
+
+        Returns:
+            Tuple ``(parameters (B, d), branches (B,) int)``.
+        """
+        parameters = rng.uniform(
+            self.parameter_lower, self.parameter_upper, size=(count, self.parameter_dimension)
+        )
+        branches = rng.integers(0, self.branch_count, size=count)
+        return parameters, branches
+
+    def check_limits(self, q: np.ndarray) -> np.ndarray:
+        """Whether configurations are within the joint limits (as given, no wrapping).
+
+        Args:
+            q: ``(B, n)`` joint angles in rad.
+
+        Returns:
+            ``(B,)`` bool.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        return np.all(
+            (q >= self.lower_limits_rad - LIMIT_TOLERANCE_RAD)
+            & (q <= self.upper_limits_rad + LIMIT_TOLERANCE_RAD),
+            axis=-1,
+        )
+
+    # -- helpers shared by the subclasses ------------------------------------------------------
+
+    def _as_parameter_batch(self, parameters: ArrayLike) -> np.ndarray:
+        parameters = np.asarray(parameters, dtype=float)
+        if parameters.ndim <= 1:
+            # (B,) is a batch of scalars when d = 1, otherwise a single parameter vector.
+            if self.parameter_dimension == 1:
+                parameters = parameters.reshape(-1, 1)
+            else:
+                parameters = parameters.reshape(1, self.parameter_dimension)
+        if parameters.shape[-1] != self.parameter_dimension:
+            raise ValueError(
+                f"parameters must have {self.parameter_dimension} columns, got {parameters.shape}"
+            )
+        return parameters
+
+    def _as_branch_batch(self, branches: ArrayLike, batch: int) -> np.ndarray:
+        branches = np.broadcast_to(np.asarray(branches, dtype=int), (batch,))
+        if np.any((branches < 0) | (branches >= self.branch_count)):
+            raise ValueError(f"branch indices must be in 0..{self.branch_count - 1}")
+        return branches
+
+    def _as_reference_batch(
+        self, q_reference: Optional[np.ndarray], batch: int
+    ) -> Optional[np.ndarray]:
+        if q_reference is None:
+            return None
+        return np.broadcast_to(np.asarray(q_reference, dtype=float), (batch, self.nq))
+
+    def _finalise(
+        self,
+        q_raw: np.ndarray,
+        reachable: np.ndarray,
+        q_reference: Optional[np.ndarray],
+    ) -> IKSolution:
+        """Wrap into the limits, check them, and replace unreachable rows by the placeholder."""
+        q_wrapped, inside = wrap_into_limits(
+            q_raw, self.lower_limits_rad, self.upper_limits_rad, anchor=q_reference
+        )
+        placeholder = np.zeros_like(q_raw) if q_reference is None else q_reference
+        reachable = reachable & np.all(np.isfinite(q_wrapped), axis=-1)
+        configurations = np.where(reachable[:, None], q_wrapped, placeholder)
+        feasible = reachable & np.all(inside, axis=-1)
+        return IKSolution(
+            configurations=np.ascontiguousarray(configurations, dtype=float),
+            feasible=feasible,
+            reachable=reachable,
+        )
+
+
+def _validate_limits(
+    lower: Optional[ArrayLike], upper: Optional[ArrayLike], n: int, default: float
+) -> Tuple[np.ndarray, np.ndarray]:
+    lower = np.full(n, -default) if lower is None else np.asarray(lower, dtype=float).reshape(n)
+    upper = np.full(n, default) if upper is None else np.asarray(upper, dtype=float).reshape(n)
+    if np.any(lower > upper):
+        raise ValueError("lower limits must not exceed upper limits")
+    return lower.copy(), upper.copy()
+
+
+# ==============================================================================================
+# Planar n-link arm
+# ==============================================================================================
+
+
+class PlanarRedundancy(RedundancyParametrization):
+    r"""n-link planar arm: first n − 2 joints as parameters, last two from the 2-link IK.
+
+    Joints rotate about z, the base is at the origin, and the absolute angle of link k is
+    :math:`\phi_k = \sum_{j \le k} q_j`. The parameters fix the point
+    :math:`P_{n-2} = \sum_{k=1}^{n-2} L_k (\cos\phi_k, \sin\phi_k)`, then the two last links solve
+    the 2-link problem towards the target :math:`t`, with :math:`r = t - P_{n-2}`:
+
+    .. math::
+
+        \cos q_n = \frac{|r|^2 - L_{n-1}^2 - L_n^2}{2 L_{n-1} L_n}, \quad
+        \phi_{n-1} = \operatorname{atan2}(r_y, r_x)
+                     - \operatorname{atan2}(L_n \sin q_n, L_{n-1} + L_n \cos q_n),
+
+    and :math:`q_{n-1} = \phi_{n-1} - \phi_{n-2}`.
+
+    Branch 0 is :math:`q_n \ge 0` (elbow of the last two links turning counter-clockwise),
+    branch 1 is :math:`q_n \le 0`.
+
+    Attributes:
+        link_lengths_m: ``(n,)`` link lengths :math:`L_1..L_n` in m.
+        reach_tolerance: Slack on :math:`|\cos q_n| \le 1` so that targets exactly at full
+            stretch (rounding) stay reachable; :math:`\cos q_n` is clipped to [−1, 1].
+    """
+
+    link_lengths_m: np.ndarray
+    reach_tolerance: float
+
+    def __init__(
+        self,
+        link_lengths_m: ArrayLike,
+        lower_limits_rad: Optional[ArrayLike] = None,
+        upper_limits_rad: Optional[ArrayLike] = None,
+        parameter_lower: Optional[ArrayLike] = None,
+        parameter_upper: Optional[ArrayLike] = None,
+        reach_tolerance: float = 1e-9,
+    ) -> None:
+        """Build the parametrisation.
+
+        Args:
+            link_lengths_m: Link lengths in m, n ≥ 2 of them.
+            lower_limits_rad: ``(n,)`` joint lower limits in rad, default −π.
+            upper_limits_rad: ``(n,)`` joint upper limits in rad, default π.
+            parameter_lower: ``(n−2,)`` parameter lower bounds in rad, default −π.
+            parameter_upper: ``(n−2,)`` parameter upper bounds in rad, default π.
+            reach_tolerance: Slack on the 2-link cosine, see the class attributes.
+        """
+        self.link_lengths_m = np.asarray(link_lengths_m, dtype=float).reshape(-1).copy()
+        if self.link_lengths_m.size < 2 or np.any(self.link_lengths_m <= 0.0):
+            raise ValueError("need at least two links of positive length")
+        self.nq = int(self.link_lengths_m.size)
+        self.parameter_dimension = self.nq - 2
+        self.branch_count = 2
+        self.lower_limits_rad, self.upper_limits_rad = _validate_limits(
+            lower_limits_rad, upper_limits_rad, self.nq, np.pi
+        )
+        self.parameter_lower, self.parameter_upper = _validate_limits(
+            parameter_lower, parameter_upper, self.parameter_dimension, np.pi
+        )
+        self.reach_tolerance = float(reach_tolerance)
+
+    def compute_configurations(
+        self,
+        target: ArrayLike,
+        parameters: np.ndarray,
+        branches: np.ndarray,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> IKSolution:
+        """Closed-form IK for a batch of parameter vectors.
+
+        Args:
+            target: Hand position ``(2,)`` or one per row ``(B, 2)``, in m.
+            parameters: ``(B, n−2)`` first joint angles in rad.
+            branches: ``(B,)`` elbow branch of the last two joints (0: q_n ≥ 0, 1: q_n ≤ 0).
+            q_reference: ``(n,)`` or ``(B, n)`` reference configuration in rad, optional (2π
+                wrapping anchor and placeholder of unreachable rows).
+
+        Returns:
+            The batched :class:`IKSolution`.
+        """
+        parameters = self._as_parameter_batch(parameters)
+        batch = parameters.shape[0]
+        target = np.broadcast_to(np.asarray(target, dtype=float), (batch, 2))
+        branches = self._as_branch_batch(branches, batch)
+        q_reference = self._as_reference_batch(q_reference, batch)
+        lengths = self.link_lengths_m
+
+        # Tip of link n−2 from the parameters (cumulative angle sums).
+        phi = np.cumsum(parameters, axis=-1)  # (B, n−2)
+        phi_last = phi[:, -1] if self.parameter_dimension else np.zeros(batch)
+        base_point = np.stack(
+            [np.cos(phi) @ lengths[:-2], np.sin(phi) @ lengths[:-2]], axis=-1
+        )  # (B, 2)
+
+        # 2-link IK of the last two links towards the target.
+        length_a, length_b = lengths[-2], lengths[-1]
+        r = target - base_point
+        cos_qn = (np.sum(r * r, axis=-1) - length_a**2 - length_b**2) / (2.0 * length_a * length_b)
+        reachable = np.abs(cos_qn) <= 1.0 + self.reach_tolerance  # False for NaN too
+        cos_qn = np.clip(np.nan_to_num(cos_qn), -1.0, 1.0)
+        sign = np.where(branches == 0, 1.0, -1.0)
+        q_n = sign * np.arccos(cos_qn)
+        phi_a = np.arctan2(r[:, 1], r[:, 0]) - np.arctan2(
+            length_b * np.sin(q_n), length_a + length_b * np.cos(q_n)
+        )
+        q_a = wrap_to_pi(phi_a - phi_last)
+
+        q_raw = np.concatenate([parameters, q_a[:, None], q_n[:, None]], axis=-1)
+        return self._finalise(q_raw, reachable, q_reference)
+
+    def compute_parameters(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Inverse map: parameters are the first n − 2 joints, the branch is the sign of q_n.
+
+        Args:
+            q: ``(B, n)`` joint angles in rad.
+
+        Returns:
+            Tuple ``(parameters (B, n−2) wrapped to (−π, π], branches (B,))``; q_n = 0 maps to
+            branch 0 (both branches coincide there).
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        parameters = wrap_to_pi(q[:, : self.parameter_dimension])
+        branches = (wrap_to_pi(q[:, -1]) < 0.0).astype(int)
+        return parameters, branches
+
+
+# ==============================================================================================
+# PA10-7C, S-R-S arm, arm-angle parametrisation (ALGORITHMS §7)
+# ==============================================================================================
+
+#: Standard DH offsets d_i of the PA10-7C in m (a_i = 0, no joint offsets), ALGORITHMS §7.
+PA10_DH_D_M: Tuple[float, ...] = (0.317, 0.0, 0.450, 0.0, 0.480, 0.0, 0.070)
+#: Standard DH twists α_i of the PA10-7C in rad, ALGORITHMS §7.
+PA10_DH_ALPHA_RAD: Tuple[float, ...] = (
+    -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, 0.0,
+)
+#: Position limits (deg) S1, S2, S3, E1, E2, W1, W2, ALGORITHMS §7.
+PA10_LIMITS_DEG: Tuple[float, ...] = (177.0, 94.0, 174.0, 137.0, 255.0, 165.0, 255.0)
+#: Default tool length in m along the flange z axis: the seeds' 0.160 m hand = 0.070 + 0.090.
+PA10_TOOL_LENGTH_M: float = 0.09
+
+
+@dataclass(frozen=True)
+class Pa10Target:
+    """5-D hand task target of the PA10.
+
+    Attributes:
+        position_m: ``(3,)`` or ``(B, 3)`` tool centre point position in the base frame, in m.
+        approach: ``(3,)`` or ``(B, 3)`` tool approach direction (flange z axis) in the base frame;
+            normalised on use.
+    """
+
+    position_m: np.ndarray
+    approach: np.ndarray
+
+
+Pa10TargetLike = Union[Pa10Target, Tuple[ArrayLike, ArrayLike], np.ndarray]
+
+
+def _rz_rx(angle: np.ndarray, alpha: float) -> np.ndarray:
+    r"""Batched :math:`R_z(q) R_x(\alpha)`, ``(B, 3, 3)``: the rotation of one DH frame."""
+    c, s = np.cos(angle), np.sin(angle)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack(
+        [
+            np.stack([c, -s * ca, s * sa], axis=-1),
+            np.stack([s, c * ca, -c * sa], axis=-1),
+            np.stack([zero, sa * one, ca * one], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def _solve_spherical_pair(
+    direction: np.ndarray,
+    sign: np.ndarray,
+    k: float,
+    free_angle: np.ndarray,
+    singular_tolerance: float,
+) -> Tuple[np.ndarray, np.ndarray]:
+    r"""Solve :math:`R_z(q_a) R_x(\alpha_a) R_z(q_b) R_x(\alpha_b)\,\hat z = v` for a unit v.
+
+    With :math:`\alpha_a = -\alpha_b = \mp\pi/2` (true of the three PA10 pairs) the product is
+
+    .. math::
+
+        v = (k \cos q_a \sin q_b,\; k \sin q_a \sin q_b,\; \cos q_b), \quad k = \sin\alpha_b,
+
+    so :math:`q_b = \operatorname{atan2}(\sigma\rho, v_z)` with
+    :math:`\rho = \sqrt{v_x^2 + v_y^2}` and the branch sign :math:`\sigma = \pm 1` (the sign of
+    :math:`\sin q_b`), and :math:`q_a = \operatorname{atan2}(k\sigma v_y, k\sigma v_x)`. The other
+    branch is :math:`(q_a + \pi, -q_b)`. At :math:`\rho = 0` (:math:`\sin q_b = 0`) q_a is free and
+    ``free_angle`` is used.
+
+    Args:
+        direction: ``(B, 3)`` unit vector v in the frame before joint a.
+        sign: ``(B,)`` branch sign σ of sin q_b.
+        k: ``sin α_b`` (±1).
+        free_angle: ``(B,)`` value of q_a at the singularity, rad.
+        singular_tolerance: ρ below which the pair is treated as singular.
+
+    Returns:
+        Tuple ``(q_a, q_b)`` of ``(B,)`` angles in rad, in (−π, π].
+    """
+    vx, vy, vz = direction[:, 0], direction[:, 1], direction[:, 2]
+    rho = np.hypot(vx, vy)
+    q_b = np.arctan2(sign * rho, vz)
+    q_a = np.arctan2(k * sign * vy, k * sign * vx)
+    q_a = np.where(rho < singular_tolerance, free_angle, q_a)
+    return q_a, q_b
+
+
+class Pa10ArmAngleIK(RedundancyParametrization):
+    r"""Analytic IK of the PA10-7C S-R-S arm for the 5-D task, parametrised by the arm angle ψ.
+
+    **Kinematics** (standard DH, a = 0, ALGORITHMS §7): frame i from frame i−1 is
+    :math:`T_i = R_z(q_i)\,T_z(d_i)\,R_x(\alpha_i)`. With :math:`d_2 = d_4 = d_6 = 0` the shoulder
+    :math:`s = (0, 0, d_1)`, elbow :math:`e = s + d_3 z_2` and wrist :math:`w = e + d_5 z_4` are
+    the origins of frames 1(=2), 3(=4) and 5(=6). The tool centre point (TCP) is
+    :math:`p = w + (d_7 + l_\mathrm{tool})\,a` with the approach :math:`a = z_7 = z_6`.
+
+    **Task.** The target is (p, a). W2 (q7) rotates about a and changes neither p, a nor any link
+    position, so it is not a redundancy parameter: it is set to ``q_reference[6]`` when a
+    reference is given, else 0.
+
+    **Elbow circle.** :math:`w = p - (d_7 + l_\mathrm{tool})\,a`, :math:`D = |w - s|`,
+    :math:`u = (w - s)/D`. The elbow angle follows from the law of cosines (q4 = 0 is the
+    straight arm):
+
+    .. math::
+
+        \cos q_4 = \frac{D^2 - d_3^2 - d_5^2}{2 d_3 d_5},
+
+    reachable iff :math:`|d_3 - d_5| \le D \le d_3 + d_5` (up to ``reach_tolerance`` on the
+    cosine). The elbow lies on the circle of centre :math:`c = s + d_3 \cos\beta\, u` and radius
+    :math:`r = d_3 \sin\beta`, :math:`\cos\beta = (d_3^2 + D^2 - d_5^2)/(2 d_3 D)`.
+
+    **Arm angle ψ** (this module's definition):
+
+    .. math::
+
+        e(\psi) = c + r\,(\cos\psi\, n_0 + \sin\psi\, (u \times n_0)),\qquad
+        n_0 = \frac{\hat z - (\hat z\cdot u)\,u}{|\hat z - (\hat z\cdot u)\,u|},
+
+    i.e. ψ = 0 puts the elbow in the vertical plane through s and w, on the +z side of the
+    shoulder–wrist line, and ψ grows by the right-hand rule about u (from s towards w). When the
+    shoulder–wrist line is vertical (:math:`|\hat z \times u| <` ``singular_tolerance``) the base
+    x axis replaces :math:`\hat z` in :math:`n_0`. Any global choice of reference must be
+    discontinuous somewhere (hairy-ball theorem): ψ jumps when the wrist passes straight above or
+    below the shoulder, so a tracker should re-derive ψ with :meth:`compute_parameters` there.
+
+    **Joint angles.** :math:`z_2 = (e - s)/d_3` gives (q1, q2), :math:`z_4 = (w - e)/d_5`
+    expressed in frame 2 gives (q3, q4), and a expressed in frame 4 gives (q5, q6); each pair is
+    a spherical-angle map with a ± branch (:func:`_solve_spherical_pair`).
+
+    **Branch index** ``b = 4·[σ2 < 0] + 2·[σ4 < 0] + [σ6 < 0]`` where :math:`\sigma_j` is the sign
+    of :math:`\sin q_j` chosen for the pair ending in joint j (so b = 0 is (+, +, +), b = 7 is
+    (−, −, −)). Flipping :math:`\sigma_j` maps :math:`(q_{j-1}, q_j)` to
+    :math:`(q_{j-1} + \pi, -q_j)`; the eight branches of one ψ have the same link points.
+
+    **Singularities.** sin q2 = 0 (upper arm vertical), sin q4 = 0 (straight arm), sin q6 = 0
+    (approach along the forearm) leave q1, q3, q5 respectively free: they are taken from
+    ``q_reference`` (else 0). The solution stays exact and finite.
+
+    Attributes:
+        d_m: ``(7,)`` DH offsets in m.
+        alpha_rad: ``(7,)`` DH twists in rad (fixed to the PA10's).
+        tool_length_m: Tool length beyond the flange along z7, in m.
+        shoulder_m: ``(3,)`` shoulder centre s in m.
+        upper_arm_m: d3 in m.
+        forearm_m: d5 in m.
+        wrist_to_tcp_m: d7 + tool length in m.
+        reach_tolerance: Slack on :math:`|\cos q_4| \le 1`.
+        singular_tolerance: Below this, :math:`\sin q_j` (or :math:`|\hat z \times u|`) counts
+            as zero; the resulting position error is at most about this value times a link length.
+    """
+
+    d_m: np.ndarray
+    alpha_rad: np.ndarray
+    tool_length_m: float
+    shoulder_m: np.ndarray
+    upper_arm_m: float
+    forearm_m: float
+    wrist_to_tcp_m: float
+    reach_tolerance: float
+    singular_tolerance: float
+
+    def __init__(
+        self,
+        d_m: Sequence[float] = PA10_DH_D_M,
+        tool_length_m: float = PA10_TOOL_LENGTH_M,
+        lower_limits_rad: Optional[ArrayLike] = None,
+        upper_limits_rad: Optional[ArrayLike] = None,
+        reach_tolerance: float = 1e-9,
+        singular_tolerance: float = 1e-10,
+    ) -> None:
+        """Build the IK.
+
+        Args:
+            d_m: The seven DH offsets in m; d2, d4, d6 must be 0 (intersecting S and W axes).
+            tool_length_m: Tool length along the flange z axis in m.
+            lower_limits_rad: ``(7,)`` joint lower limits in rad, default −PA10_LIMITS_DEG.
+            upper_limits_rad: ``(7,)`` joint upper limits in rad, default +PA10_LIMITS_DEG.
+            reach_tolerance: Slack on the elbow cosine.
+            singular_tolerance: Singularity threshold, see the class attributes.
+        """
+        self.d_m = np.asarray(d_m, dtype=float).reshape(7).copy()
+        if np.any(self.d_m[[1, 3, 5]] != 0.0):
+            raise ValueError("the S-R-S closed form needs d2 = d4 = d6 = 0")
+        if np.any(self.d_m[[2, 4]] <= 0.0):
+            raise ValueError("upper arm d3 and forearm d5 must be positive")
+        self.alpha_rad = np.asarray(PA10_DH_ALPHA_RAD, dtype=float)
+        self.tool_length_m = float(tool_length_m)
+        self.nq = 7
+        self.parameter_dimension = 1
+        self.parameter_lower = np.array([-np.pi])
+        self.parameter_upper = np.array([np.pi])
+        self.branch_count = 8
+        limits = np.deg2rad(np.asarray(PA10_LIMITS_DEG))
+        lower = -limits if lower_limits_rad is None else lower_limits_rad
+        upper = limits if upper_limits_rad is None else upper_limits_rad
+        self.lower_limits_rad, self.upper_limits_rad = _validate_limits(lower, upper, 7, np.pi)
+        self.shoulder_m = np.array([0.0, 0.0, self.d_m[0]])
+        self.upper_arm_m = float(self.d_m[2])
+        self.forearm_m = float(self.d_m[4])
+        self.wrist_to_tcp_m = float(self.d_m[6] + self.tool_length_m)
+        self.reach_tolerance = float(reach_tolerance)
+        self.singular_tolerance = float(singular_tolerance)
+
+    # -- branch encoding -----------------------------------------------------------------------
+
+    @staticmethod
+    def encode_branch(signs: np.ndarray) -> np.ndarray:
+        """Branch index from sign flags.
+
+        Args:
+            signs: ``(B, 3)`` (σ2, σ4, σ6), each ±1 (0 counts as +1).
+
+        Returns:
+            ``(B,)`` int, ``4·[σ2 < 0] + 2·[σ4 < 0] + [σ6 < 0]``.
+        """
+        negative = (np.asarray(signs) < 0).astype(int)
+        return 4 * negative[..., 0] + 2 * negative[..., 1] + negative[..., 2]
+
+    @staticmethod
+    def decode_branch(branches: np.ndarray) -> np.ndarray:
+        """Sign flags from branch indices.
+
+        Args:
+            branches: ``(B,)`` int in 0..7.
+
+        Returns:
+            ``(B, 3)`` float (σ2, σ4, σ6), each ±1.
+        """
+        branches = np.asarray(branches, dtype=int)
+        bits = np.stack([(branches >> 2) & 1, (branches >> 1) & 1, branches & 1], axis=-1)
+        return 1.0 - 2.0 * bits
+
+    # -- forward kinematics (used by compute_parameters) ----------------------------------------
+
+    def compute_frames(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Batched DH forward kinematics.
+
+        Args:
+            q: ``(B, 7)`` joint angles in rad.
+
+        Returns:
+            Tuple ``(origins (B, 8, 3), rotations (B, 8, 3, 3))`` of frames 0..7 in the base
+            frame, in m.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        batch = q.shape[0]
+        rotation = np.broadcast_to(np.eye(3), (batch, 3, 3))
+        origin = np.zeros((batch, 3))
+        origins, rotations = [origin], [rotation]
+        for i in range(7):
+            # T_i = Rz(q_i) Tz(d_i) Rx(α_i): translation d_i along the previous z, then rotate.
+            origin = origin + self.d_m[i] * rotation[:, :, 2]
+            rotation = rotation @ _rz_rx(q[:, i], self.alpha_rad[i])
+            origins.append(origin)
+            rotations.append(rotation)
+        return np.stack(origins, axis=1), np.stack(rotations, axis=1)
+
+    def compute_link_points(self, q: np.ndarray) -> np.ndarray:
+        """Link points P[0..7] in the DESIGN convention, from the DH frames.
+
+        P[i] (i = 0..6) is the origin of DH frame i, on the axis of joint i+1 (P[1] = P[2] = s,
+        P[3] = P[4] = e, P[5] = P[6] = w), and P[7] is the TCP.
+
+        Args:
+            q: ``(B, 7)`` joint angles in rad.
+
+        Returns:
+            ``(B, 8, 3)`` positions in m.
+        """
+        origins, rotations = self.compute_frames(q)
+        points = origins.copy()
+        points[:, 7] = origins[:, 7] + self.tool_length_m * rotations[:, 7, :, 2]
+        return points
+
+    def compute_hand_poses(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """TCP position and tool rotation.
+
+        Args:
+            q: ``(B, 7)`` joint angles in rad.
+
+        Returns:
+            Tuple ``(positions (B, 3) in m, rotations (B, 3, 3))``; the approach is
+            ``rotations[:, :, 2]``.
+        """
+        origins, rotations = self.compute_frames(q)
+        rotation = rotations[:, 7]
+        return origins[:, 7] + self.tool_length_m * rotation[:, :, 2], rotation
+
+    # -- elbow circle ----------------------------------------------------------------------------
+
+    def _as_target_batch(self, target: Pa10TargetLike, batch: int) -> Tuple[np.ndarray, np.ndarray]:
+        if isinstance(target, Pa10Target):
+            position, approach = target.position_m, target.approach
+        elif isinstance(target, np.ndarray) and target.shape[-1] == 6:
+            position, approach = target[..., :3], target[..., 3:]
+        else:
+            position, approach = target
+        position = np.broadcast_to(np.asarray(position, dtype=float), (batch, 3))
+        approach = np.broadcast_to(np.asarray(approach, dtype=float), (batch, 3))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            approach = approach / np.linalg.norm(approach, axis=-1, keepdims=True)
+        return position, approach
+
+    @staticmethod
+    def _target_batch_size(target: Pa10TargetLike) -> int:
+        if isinstance(target, Pa10Target):
+            parts = (target.position_m, target.approach)
+        elif isinstance(target, np.ndarray) and target.shape[-1] == 6:
+            parts = (target[..., :3],)
+        else:
+            parts = tuple(target)
+        sizes = [np.asarray(part).shape[0] for part in parts if np.ndim(part) == 2]
+        return max(sizes) if sizes else 1
+
+    def _compute_circle_from_wrist(self, wrist: np.ndarray) -> dict:
+        """Elbow circle for a batch of wrist centres (ALGORITHMS §7)."""
+        d3, d5 = self.upper_arm_m, self.forearm_m
+        shoulder_to_wrist = wrist - self.shoulder_m
+        distance = np.linalg.norm(shoulder_to_wrist, axis=-1)
+        cos_q4 = (distance**2 - d3**2 - d5**2) / (2.0 * d3 * d5)
+        reachable = np.abs(cos_q4) <= 1.0 + self.reach_tolerance  # False for NaN
+        # Guard the direction only where D = 0 (possible only with d3 = d5): any u is valid there.
+        safe = distance > 1e-15
+        u = np.where(
+            safe[:, None],
+            shoulder_to_wrist / np.where(safe, distance, 1.0)[:, None],
+            np.array([0.0, 0.0, 1.0]),
+        )
+        u = np.nan_to_num(u)
+        # Reference n0: component of +z orthogonal to u; base x when s–w is vertical.
+        z_axis = np.array([0.0, 0.0, 1.0])
+        x_axis = np.array([1.0, 0.0, 0.0])
+        n_from_z = z_axis - u[:, 2:3] * u
+        norm_z = np.linalg.norm(n_from_z, axis=-1)
+        n_from_x = x_axis - u[:, 0:1] * u
+        vertical = norm_z < self.singular_tolerance
+        n0 = np.where(vertical[:, None], n_from_x, n_from_z)
+        n0 = n0 / np.linalg.norm(n0, axis=-1, keepdims=True)
+        m0 = np.cross(u, n0)
+        cos_beta = np.clip(
+            np.nan_to_num((d3**2 + distance**2 - d5**2) / (2.0 * d3 * np.where(safe, distance, 1.0))),
+            -1.0,
+            1.0,
+        )
+        sin_beta = np.sqrt(1.0 - cos_beta**2)
+        return {
+            "wrist": wrist,
+            "u": u,
+            "n0": n0,
+            "m0": m0,
+            "cos_beta": cos_beta,
+            "sin_beta": sin_beta,
+            "reachable": reachable,
+        }
+
+    def compute_elbow_circle(
+        self, target: Pa10TargetLike
+    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Circle on which the elbow lies for a target (e.g. for drawing).
+
+        Args:
+            target: :class:`Pa10Target`, ``(position, approach)`` or a ``(..., 6)`` array.
+
+        Returns:
+            Tuple ``(centre (B, 3) m, radius (B,) m, n0 (B, 3), m0 (B, 3), reachable (B,))``, with
+            ``e(ψ) = centre + radius (cos ψ n0 + sin ψ m0)``.
+        """
+        batch = self._target_batch_size(target)
+        position, approach = self._as_target_batch(target, batch)
+        circle = self._compute_circle_from_wrist(position - self.wrist_to_tcp_m * approach)
+        centre = self.shoulder_m + self.upper_arm_m * circle["cos_beta"][:, None] * circle["u"]
+        radius = self.upper_arm_m * circle["sin_beta"]
+        return centre, radius, circle["n0"], circle["m0"], circle["reachable"]
+
+    # -- IK ----------------------------------------------------------------------------------------
+
+    def _solve(
+        self,
+        approach: np.ndarray,
+        circle: dict,
+        psi: np.ndarray,
+        branches: np.ndarray,
+        q_reference: Optional[np.ndarray],
+    ) -> np.ndarray:
+        """Raw joint angles (no limit handling) for a batch; rows follow ``psi``."""
+        batch = psi.shape[0]
+        signs = self.decode_branch(branches)
+        free = np.zeros((batch, 7)) if q_reference is None else q_reference
+        d3 = self.upper_arm_m
+        # Elbow on the circle (ALGORITHMS §7): e − s = d3 (cos β u + sin β (cos ψ n0 + sin ψ m0)).
+        radial = np.cos(psi)[:, None] * circle["n0"] + np.sin(psi)[:, None] * circle["m0"]
+        z2 = circle["cos_beta"][:, None] * circle["u"] + circle["sin_beta"][:, None] * radial
+        elbow = self.shoulder_m + d3 * z2
+        forearm = circle["wrist"] - elbow
+        z4 = forearm / np.linalg.norm(forearm, axis=-1, keepdims=True)
+
+        # (q1, q2): z2 = Rz(q1) Rx(−π/2) Rz(q2) Rx(π/2) ẑ = (c1 s2, s1 s2, c2), k = sin α2 = +1.
+        q1, q2 = _solve_spherical_pair(z2, signs[:, 0], 1.0, free[:, 0], self.singular_tolerance)
+        rotation_2 = _rz_rx(q1, self.alpha_rad[0]) @ _rz_rx(q2, self.alpha_rad[1])
+        # (q3, q4): z4 in frame 2 = Rz(q3) Rx(π/2) Rz(q4) Rx(−π/2) ẑ = (−c3 s4, −s3 s4, c4).
+        z4_in_2 = np.einsum("bji,bj->bi", rotation_2, z4)
+        q3, q4 = _solve_spherical_pair(
+            z4_in_2, signs[:, 1], -1.0, free[:, 2], self.singular_tolerance
+        )
+        rotation_4 = (
+            rotation_2 @ _rz_rx(q3, self.alpha_rad[2]) @ _rz_rx(q4, self.alpha_rad[3])
+        )
+        # (q5, q6): a in frame 4 = Rz(q5) Rx(−π/2) Rz(q6) Rx(π/2) ẑ = (c5 s6, s5 s6, c6).
+        approach_in_4 = np.einsum("bji,bj->bi", rotation_4, approach)
+        q5, q6 = _solve_spherical_pair(
+            approach_in_4, signs[:, 2], 1.0, free[:, 4], self.singular_tolerance
+        )
+        # W2 does not affect the 5-D task nor any link point: keep the reference (or 0).
+        q7 = free[:, 6]
+        return np.stack([q1, q2, q3, q4, q5, q6, q7], axis=-1)
+
+    def compute_configurations(
+        self,
+        target: Pa10TargetLike,
+        parameters: np.ndarray,
+        branches: np.ndarray,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> IKSolution:
+        """Closed-form IK for a batch of (ψ, branch).
+
+        Args:
+            target: :class:`Pa10Target`, ``(position (3,)|(B,3) m, approach (3,)|(B,3))`` or a
+                ``(6,)``/``(B, 6)`` array (position then approach, as ``Robot.compute_task_value``).
+            parameters: ``(B, 1)`` (or ``(B,)``) arm angles ψ in rad.
+            branches: ``(B,)`` branch indices 0..7 (see the class docstring).
+            q_reference: ``(7,)`` or ``(B, 7)`` reference configuration in rad: free angles at
+                singularities, q7, 2π-wrapping anchor, placeholder of unreachable rows. Optional.
+
+        Returns:
+            The batched :class:`IKSolution`.
+        """
+        psi = self._as_parameter_batch(parameters)[:, 0]
+        batch = max(psi.shape[0], self._target_batch_size(target))
+        psi = np.broadcast_to(psi, (batch,))
+        branches = self._as_branch_batch(branches, batch)
+        q_reference = self._as_reference_batch(q_reference, batch)
+        position, approach = self._as_target_batch(target, batch)
+        circle = self._compute_circle_from_wrist(position - self.wrist_to_tcp_m * approach)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q_raw = self._solve(approach, circle, psi, branches, q_reference)
+        return self._finalise(q_raw, circle["reachable"], q_reference)
+
+    def compute_parameters(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        r"""Arm angle and branch of configurations.
+
+        :math:`\psi = \operatorname{atan2}((e - s)\cdot m_0, (e - s)\cdot n_0)` with the circle
+        frame of the configuration's own wrist, and :math:`\sigma_j = \operatorname{sign}
+        \sin q_j` (0 counts as +).
+
+        Args:
+            q: ``(B, 7)`` joint angles in rad.
+
+        Returns:
+            Tuple ``(psi (B, 1) in [−π, π], branches (B,))``.
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        points = self.compute_link_points(q)
+        circle = self._compute_circle_from_wrist(points[:, 5])
+        elbow_offset = points[:, 3] - self.shoulder_m
+        psi = np.arctan2(
+            np.sum(elbow_offset * circle["m0"], axis=-1),
+            np.sum(elbow_offset * circle["n0"], axis=-1),
+        )
+        signs = np.where(np.sin(q[:, [1, 3, 5]]) < 0.0, -1.0, 1.0)
+        return psi[:, None], self.encode_branch(signs)
+
+    # -- the seeds' (q1, q2) view (002 §VI, Fig. 17) ---------------------------------------------
+
+    def compute_q1_q2(
+        self,
+        target: Pa10TargetLike,
+        psi: np.ndarray,
+        branches: np.ndarray,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> np.ndarray:
+        """Map (ψ, branch) to the seeds' redundancy coordinates (q1, q2).
+
+        Args:
+            target: Hand target, as in :meth:`compute_configurations`.
+            psi: ``(B,)`` arm angles in rad.
+            branches: ``(B,)`` branch indices.
+            q_reference: Optional reference configuration, as in :meth:`compute_configurations`.
+
+        Returns:
+            ``(B, 2)`` (q1, q2) in rad; unreachable rows hold the placeholder's first two joints.
+        """
+        solution = self.compute_configurations(target, psi, branches, q_reference)
+        return solution.configurations[:, :2].copy()
+
+    def compute_configurations_from_q1_q2(
+        self,
+        target: Pa10TargetLike,
+        q1q2: np.ndarray,
+        tolerance_m: float = 0.005,
+        q_reference: Optional[np.ndarray] = None,
+    ) -> IKSolution:
+        r"""IK from the seeds' parameters (q1, q2) (002 §VI).
+
+        (q1, q2) fix the elbow :math:`e = s + d_3 z_2(q_1, q_2)`; an exact solution needs
+        :math:`|w - e| = d_5`, a curve in the (q1, q2) plane (the "circles" of 002 Fig. 17). A
+        point is accepted when :math:`\big||w - e| - d_5\big| \le` ``tolerance_m``. The returned
+        configuration is the exact one whose elbow is the point of the elbow circle closest to e
+        (so q1, q2 move by up to about tolerance / d3 rad), with σ2 chosen so that (q1, q2) stay
+        closest to the input and (σ4, σ6) the best of the four: feasible first, then closest to
+        ``q_reference`` if given, else largest normalised joint-limit margin.
+
+        The default 5 mm tolerance is about half the elbow displacement of a 1° step in q1 or q2
+        (d3 · 1° ≈ 7.9 mm), so a 1° grid of the (q1, q2) map shows the feasible curves unbroken.
+
+        Args:
+            target: Hand target, as in :meth:`compute_configurations` (one target, or one per row).
+            q1q2: ``(B, 2)`` joint angles q1, q2 in rad.
+            tolerance_m: Acceptance band on the forearm length in m.
+            q_reference: ``(7,)`` or ``(B, 7)`` optional reference configuration.
+
+        Returns:
+            :class:`IKSolution`; ``reachable`` is True when the wrist is reachable *and* the point is
+            within the band, ``feasible`` additionally requires the joint limits. Rows with a
+            reachable wrist hold the snapped configuration even outside the band.
+        """
+        q1q2 = np.atleast_2d(np.asarray(q1q2, dtype=float))
+        batch = max(q1q2.shape[0], self._target_batch_size(target))
+        q1q2 = np.broadcast_to(q1q2, (batch, 2))
+        q_reference = self._as_reference_batch(q_reference, batch)
+        position, approach = self._as_target_batch(target, batch)
+        circle = self._compute_circle_from_wrist(position - self.wrist_to_tcp_m * approach)
+
+        q1, q2 = q1q2[:, 0], q1q2[:, 1]
+        z2 = np.stack([np.cos(q1) * np.sin(q2), np.sin(q1) * np.sin(q2), np.cos(q2)], axis=-1)
+        elbow = self.shoulder_m + self.upper_arm_m * z2
+        forearm_error = np.abs(np.linalg.norm(circle["wrist"] - elbow, axis=-1) - self.forearm_m)
+        # Closest circle point: same azimuth about u as the given elbow.
+        offset = elbow - self.shoulder_m
+        psi = np.arctan2(
+            np.sum(offset * circle["m0"], axis=-1), np.sum(offset * circle["n0"], axis=-1)
+        )
+
+        # Evaluate all 8 branches at once: rows (b, k) -> b * 8 + k.
+        count = self.branch_count
+        all_branches = np.tile(np.arange(count), batch)
+        repeat = lambda array: np.repeat(array, count, axis=0)  # noqa: E731
+        circle_all = {key: repeat(value) for key, value in circle.items()}
+        reference_all = None if q_reference is None else repeat(q_reference)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q_raw = self._solve(
+                repeat(approach), circle_all, repeat(psi), all_branches, reference_all
+            )
+        solution = self._finalise(q_raw, circle_all["reachable"], reference_all)
+        q_all = solution.configurations.reshape(batch, count, 7)
+        feasible_all = solution.feasible.reshape(batch, count)
+
+        # σ2 group: (q1, q2) closest to the input (σ4, σ6 do not change q1, q2).
+        distance_q12 = np.linalg.norm(
+            wrap_to_pi(q_all[:, :, :2] - q1q2[:, None, :]), axis=-1
+        )  # (B, 8)
+        group_distance = np.stack(
+            [distance_q12[:, :4].min(axis=-1), distance_q12[:, 4:].min(axis=-1)], axis=-1
+        )
+        in_group = (np.arange(count)[None, :] >= 4) == (
+            group_distance[:, 1] < group_distance[:, 0]
+        )[:, None]
+        if q_reference is not None:
+            distance = np.linalg.norm(
+                wrap_to_pi(q_all[:, :, :6] - q_reference[:, None, :6]), axis=-1
+            )
+            secondary = distance / (1.0 + distance)
+        else:
+            span = self.upper_limits_rad - self.lower_limits_rad
+            margin = np.minimum(
+                q_all - self.lower_limits_rad, self.upper_limits_rad - q_all
+            ) / span
+            secondary = np.clip(0.5 - margin.min(axis=-1), 0.0, 0.999)
+        score = np.where(in_group, 0.0, 4.0) + np.where(feasible_all, 0.0, 2.0) + secondary
+        best = np.argmin(score, axis=-1)
+        rows = np.arange(batch)
+        within = forearm_error <= tolerance_m
+        reachable = circle["reachable"] & within
+        return IKSolution(
+            configurations=np.ascontiguousarray(q_all[rows, best]),
+            feasible=feasible_all[rows, best] & within,
+            reachable=reachable,
+        )

@@ -1,0 +1,84 @@
+"""AMSIP S = E + U (000 eq.22) and its contact choice."""
+
+import numpy as np
+import pytest
+
+from avoidman_ros.core.amsip import AmsipEvaluator
+from avoidman_ros.core.geometry import Box, Sphere
+from avoidman_ros.core.potential import FirasPotential, JointLimitBarrier, ObstaclePotential
+from conftest import FIG5_CONFIGURATION, random_configurations
+
+
+def evaluator_for(robot, obstacles, gain=1e-4, influence=0.05, barrier=None):
+    potential = ObstaclePotential(obstacles, FirasPotential(gain, influence), robot.link_radius_m, range(1, robot.nq))
+    return AmsipEvaluator(robot, potential, barrier)
+
+
+def test_without_obstacles_amsip_equals_amsi(planar4):
+    result = evaluator_for(planar4, ()).compute_batch(FIG5_CONFIGURATION[None])
+    assert result.potential[0] == 0.0
+    assert result.amsip[0] == result.amsi[0]
+    assert result.ranks[0].tolist() == [1, 2, 1]
+    assert not result.contact[0]
+
+
+def test_amsip_is_amsi_plus_firas_sum(planar4):
+    # An obstacle 0.03 m from link 2's capsule surface: U = -1/2 eta (1/rho - 1/rho0)^2.
+    points = planar4.compute_link_points(FIG5_CONFIGURATION)
+    middle = 0.5 * (points[1] + points[2])
+    direction = points[2] - points[1]
+    normal = np.array([-direction[1], direction[0], 0.0]) / np.linalg.norm(direction)
+    radius = 0.02
+    center = middle + normal * (planar4.link_radius_m + 0.03 + radius)
+    result = evaluator_for(planar4, (Sphere(center, radius),), gain=1e-4, influence=0.05).compute_batch(FIG5_CONFIGURATION[None])
+    clearances = result.clearances.clearance_m[0, :, 0]
+    assert clearances[1] == pytest.approx(0.03, abs=1e-9)
+    expected_u = -sum(0.5 * 1e-4 * (1 / rho - 1 / 0.05) ** 2 for rho in clearances if rho <= 0.05)
+    assert result.potential[0] == pytest.approx(expected_u, rel=1e-9)
+    assert result.amsip[0] == pytest.approx(result.amsi[0] + expected_u, rel=1e-9)
+
+
+def test_amsip_negative_on_contact_for_any_gain(planar4):
+    points = planar4.compute_link_points(FIG5_CONFIGURATION)
+    box = Box(0.5 * (points[1] + points[2]), np.array([0.02, 0.02, 0.1]))  # straddles link 2
+    for gain in (0.0, 1e-12, 1e-4, 10.0):
+        result = evaluator_for(planar4, (box,), gain=gain).compute_batch(FIG5_CONFIGURATION[None])
+        assert result.contact[0]
+        assert result.amsip[0] < 0.0
+        assert result.min_clearance_m[0] < 0.0
+
+
+def test_deeper_penetration_scores_lower(planar4_long):
+    # Stretched arm on the x axis; a box whose top face is pushed further into link 2.
+    q = np.zeros((1, 4))
+    scores = []
+    for depth in (0.01, 0.05, 0.10):
+        top = -planar4_long.link_radius_m + depth
+        box = Box(np.array([1.5, top - 0.5, 0.0]), np.array([0.2, 0.5, 0.5]))
+        scores.append(evaluator_for(planar4_long, (box,), gain=0.0).compute_batch(q).amsip[0])
+    assert scores[0] > scores[1] > scores[2]
+    assert scores[0] == pytest.approx(-(1.0 + 0.01), abs=1e-9)
+
+
+def test_joint_limit_barrier_lowers_amsip_near_limits(pa10):
+    barrier = JointLimitBarrier(pa10.lower_limits_rad, pa10.upper_limits_rad, gain=1e-3, influence_rad=0.2)
+    q = np.array([0.0, 0.5, 0.0, 1.2, 0.0, 0.6, 0.0])
+    near = q.copy()
+    near[1] = pa10.upper_limits_rad[1] - 0.05
+    plain = evaluator_for(pa10, ()).compute_batch(np.stack([q, near]))
+    with_barrier = evaluator_for(pa10, (), barrier=barrier).compute_batch(np.stack([q, near]))
+    assert with_barrier.amsip[0] == pytest.approx(plain.amsip[0])
+    expected = -0.5 * 1e-3 * (1 / 0.05 - 1 / 0.2) ** 2
+    assert with_barrier.amsip[1] == pytest.approx(plain.amsip[1] + expected)
+
+
+def test_batch_equals_one_at_a_time(pa10):
+    obstacles = (Box(np.array([0.4, 0.2, 0.6]), np.array([0.08, 0.1, 0.05])), Sphere(np.array([0.2, -0.35, 0.8]), 0.08))
+    evaluator = evaluator_for(pa10, obstacles, gain=1e-3, influence=0.2)
+    configurations = random_configurations(pa10, 32, seed=30)
+    batch = evaluator.compute_batch(configurations)
+    for b, q in enumerate(configurations):
+        single = evaluator.compute_batch(q[None])
+        assert single.amsip[0] == pytest.approx(batch.amsip[b], rel=1e-12, abs=1e-15)
+        volumes = [e.volume for e in evaluator.compute_ellipsoids(q)]
+        np.testing.assert_allclose(volumes, batch.volumes[b], rtol=1e-9, atol=1e-15)
