@@ -1,0 +1,183 @@
+"""The numeric form in which measurements cross process boundaries.
+
+Obstacle primitives travel as visualization_msgs/Marker fields and hand targets as
+geometry_msgs/Pose (position + quaternion). Converting a rotation to a quaternion and back is not
+exact in floating point, and the GA amplifies last-bit differences. So the in-process runner passes
+every measurement through the same encode → decode round trip the nodes do: both paths then see
+bit-identical numbers and give identical episodes for the same seed.
+
+A :class:`PrimitiveRecord` maps one-to-one onto Marker fields (``type`` ↔ ``kind``,
+``pose.position`` ↔ ``position_m``, ``pose.orientation`` ↔ ``quaternion_xyzw``, ``scale`` ↔
+``scale_m``, ``points`` ↔ ``points_m``), with the Marker conventions: CUBE and CYLINDER scales are
+full extents, SPHERE scale is the diameter, a capsule is a LINE_LIST of its two end points with
+scale.x = diameter, a half-space is a thin CUBE on its boundary plane whose z axis is the normal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Primitive, Sphere
+from avoidman_ros.core.robot import HandTarget
+
+#: Marker.type values (visualization_msgs/Marker constants), repeated here so core needs no ROS.
+MARKER_CUBE = 1
+MARKER_SPHERE = 2
+MARKER_CYLINDER = 3
+MARKER_LINE_LIST = 5
+
+#: Marker namespace per primitive kind; the namespace disambiguates a half-space from a box.
+KIND_NAMESPACES = ("box", "sphere", "cylinder", "capsule", "half_space")
+#: Drawn size of a half-space's boundary plane (it is infinite), m.
+HALF_SPACE_DRAWN_SIZE_M = 10.0
+HALF_SPACE_DRAWN_THICKNESS_M = 0.002
+
+
+@dataclass(frozen=True)
+class PrimitiveRecord:
+    """One primitive in Marker form.
+
+    Attributes:
+        kind: One of :data:`KIND_NAMESPACES` (used as the Marker namespace).
+        marker_type: Marker.type value.
+        position_m: Pose position, (3,).
+        quaternion_xyzw: Pose orientation, (4,).
+        scale_m: Marker scale, (3,).
+        points_m: Marker points, (k, 3) (capsule end points; empty otherwise).
+    """
+
+    kind: str
+    marker_type: int
+    position_m: tuple[float, float, float]
+    quaternion_xyzw: tuple[float, float, float, float]
+    scale_m: tuple[float, float, float]
+    points_m: tuple[tuple[float, float, float], ...] = ()
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix, w ≥ 0 (Shepperd's method)."""
+    m = np.asarray(rotation, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
+    q = q / np.linalg.norm(q)
+    return -q if q[3] < 0.0 else q
+
+
+def quaternion_to_rotation(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w); normalised first."""
+    x, y, z, w = np.asarray(quaternion_xyzw, dtype=float) / np.linalg.norm(quaternion_xyzw)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _rotation_with_z(direction: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit ``direction`` (used for approach and normals)."""
+    z_axis = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x_axis = helper - (helper @ z_axis) * z_axis
+    x_axis /= np.linalg.norm(x_axis)
+    return np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
+
+
+def _triple(values: np.ndarray) -> tuple[float, float, float]:
+    return (float(values[0]), float(values[1]), float(values[2]))
+
+
+def encode_primitive(primitive: Primitive) -> PrimitiveRecord:
+    """Marker form of a primitive."""
+    identity = (0.0, 0.0, 0.0, 1.0)
+    if isinstance(primitive, Sphere):
+        diameter = 2.0 * primitive.radius_m
+        return PrimitiveRecord("sphere", MARKER_SPHERE, _triple(primitive.center_m), identity, (diameter,) * 3)
+    if isinstance(primitive, Box):
+        quaternion = tuple(float(v) for v in rotation_to_quaternion(primitive.rotation))
+        return PrimitiveRecord("box", MARKER_CUBE, _triple(primitive.center_m), quaternion, _triple(2.0 * primitive.half_extents_m))
+    if isinstance(primitive, Cylinder):
+        quaternion = tuple(float(v) for v in rotation_to_quaternion(primitive.rotation))
+        diameter = 2.0 * primitive.radius_m
+        scale = (diameter, diameter, 2.0 * primitive.half_length_m)
+        return PrimitiveRecord("cylinder", MARKER_CYLINDER, _triple(primitive.center_m), quaternion, scale)
+    if isinstance(primitive, Capsule):
+        diameter = 2.0 * primitive.radius_m
+        points = (_triple(primitive.start_m), _triple(primitive.end_m))
+        return PrimitiveRecord("capsule", MARKER_LINE_LIST, (0.0, 0.0, 0.0), identity, (diameter, 0.0, 0.0), points)
+    if isinstance(primitive, HalfSpace):
+        rotation = _rotation_with_z(primitive.normal)
+        quaternion = tuple(float(v) for v in rotation_to_quaternion(rotation))
+        point_on_plane = primitive.offset_m * primitive.normal
+        scale = (HALF_SPACE_DRAWN_SIZE_M, HALF_SPACE_DRAWN_SIZE_M, HALF_SPACE_DRAWN_THICKNESS_M)
+        return PrimitiveRecord("half_space", MARKER_CUBE, _triple(point_on_plane), quaternion, scale)
+    raise TypeError(f"cannot encode primitive of type {type(primitive).__name__}")
+
+
+def decode_primitive(record: PrimitiveRecord) -> Primitive:
+    """Primitive from its Marker form.
+
+    Raises:
+        ValueError: Unknown kind or inconsistent fields.
+    """
+    position = np.array(record.position_m, dtype=float)
+    rotation = quaternion_to_rotation(np.array(record.quaternion_xyzw, dtype=float))
+    scale = np.array(record.scale_m, dtype=float)
+    if record.kind == "sphere":
+        return Sphere(position, 0.5 * scale[0])
+    if record.kind == "box":
+        return Box(position, 0.5 * scale, rotation)
+    if record.kind == "cylinder":
+        return Cylinder(position, 0.5 * scale[0], 0.5 * scale[2], rotation)
+    if record.kind == "capsule":
+        if len(record.points_m) != 2:
+            raise ValueError(f"capsule record needs 2 points, got {len(record.points_m)}")
+        return Capsule(np.array(record.points_m[0]), np.array(record.points_m[1]), 0.5 * scale[0])
+    if record.kind == "half_space":
+        normal = rotation[:, 2]
+        return HalfSpace(normal, float(normal @ position))
+    raise ValueError(f"unknown primitive kind '{record.kind}'; expected one of {', '.join(KIND_NAMESPACES)}")
+
+
+def round_trip_primitive(primitive: Primitive) -> Primitive:
+    """The primitive as a node receives it (see module docstring)."""
+    return decode_primitive(encode_primitive(primitive))
+
+
+def encode_target(target: HandTarget) -> tuple[np.ndarray, np.ndarray]:
+    """Pose form of a hand target: position (3,) and quaternion (x, y, z, w) whose z axis is the approach."""
+    return np.array(target.position_m, dtype=float), rotation_to_quaternion(_rotation_with_z(target.approach))
+
+
+def decode_target(position_m: np.ndarray, quaternion_xyzw: np.ndarray) -> HandTarget:
+    """Hand target from its pose form."""
+    return HandTarget(np.array(position_m, dtype=float), quaternion_to_rotation(np.asarray(quaternion_xyzw))[:, 2].copy())
+
+
+def round_trip_target(target: HandTarget) -> HandTarget:
+    """The target as a node receives it."""
+    return decode_target(*encode_target(target))
+
+
+def time_to_nanoseconds(time_s: float) -> int:
+    """Sim time in integer ns, as in builtin_interfaces/Time (rounded to the nearest ns)."""
+    return int(round(time_s * 1e9))
+
+
+def step_time_s(step_index: int, step_s: float) -> float:
+    """Time of step k as every process computes it: from integer nanoseconds, so all agree exactly."""
+    return time_to_nanoseconds(step_index * step_s) * 1e-9

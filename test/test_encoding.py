@@ -1,0 +1,72 @@
+"""Marker/pose codec for measurements crossing process boundaries."""
+
+import numpy as np
+import pytest
+
+from avoidman_ros.core.encoding import (
+    decode_primitive,
+    encode_primitive,
+    quaternion_to_rotation,
+    round_trip_primitive,
+    round_trip_target,
+    rotation_to_quaternion,
+    step_time_s,
+)
+from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Sphere, rpy_to_rotation
+from avoidman_ros.core.robot import HandTarget
+
+
+def test_quaternion_round_trip_on_random_rotations():
+    rng = np.random.default_rng(40)
+    for _ in range(500):
+        rotation = rpy_to_rotation(rng.uniform(-np.pi, np.pi, 3))
+        quaternion = rotation_to_quaternion(rotation)
+        assert np.linalg.norm(quaternion) == pytest.approx(1.0)
+        np.testing.assert_allclose(quaternion_to_rotation(quaternion), rotation, atol=1e-14)
+    # Half-turns exercise the non-trace branches.
+    for rotation in (np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])):
+        np.testing.assert_allclose(quaternion_to_rotation(rotation_to_quaternion(rotation)), rotation, atol=1e-15)
+
+
+def test_primitives_survive_the_round_trip():
+    rng = np.random.default_rng(41)
+    rotation = rpy_to_rotation([0.3, -0.7, 1.1])
+    primitives = [
+        Sphere(np.array([0.1, 0.2, 0.3]), 0.05),
+        Box(np.array([0.5, -0.2, 0.1]), np.array([0.1, 0.2, 0.3]), rotation),
+        Cylinder(np.array([0.0, 0.4, 0.2]), 0.04, 0.25, rotation),
+        Capsule(np.array([0.0, 0.0, 0.1]), np.array([0.3, 0.1, 0.5]), 0.02),
+        HalfSpace(np.array([0.2, -0.1, 1.0]), 0.15),
+    ]
+    points = rng.uniform(-1, 1, (200, 3))
+    for primitive in primitives:
+        decoded = round_trip_primitive(primitive)
+        assert type(decoded) is type(primitive)
+        np.testing.assert_allclose(decoded.compute_signed_distance(points), primitive.compute_signed_distance(points), atol=1e-12)
+
+
+def test_axis_aligned_boxes_and_spheres_are_exact():
+    box = Box(np.array([0.85, 1.9, 0.0]), np.array([0.375, 0.25, 0.5]))
+    decoded = decode_primitive(encode_primitive(box))
+    assert np.array_equal(decoded.center_m, box.center_m)
+    assert np.array_equal(decoded.half_extents_m, box.half_extents_m)
+    assert np.array_equal(decoded.rotation, np.eye(3))
+
+
+def test_target_round_trip_keeps_the_approach():
+    rng = np.random.default_rng(42)
+    for _ in range(100):
+        approach = rng.normal(size=3)
+        approach /= np.linalg.norm(approach)
+        target = HandTarget(rng.normal(size=3), approach)
+        decoded = round_trip_target(target)
+        np.testing.assert_array_equal(decoded.position_m, target.position_m)
+        np.testing.assert_allclose(decoded.approach, approach, atol=1e-15)
+    down = round_trip_target(HandTarget(np.zeros(3), np.array([0.0, 0.0, -1.0])))
+    np.testing.assert_allclose(down.approach, [0.0, 0.0, -1.0], atol=1e-15)
+
+
+def test_step_time_from_integer_nanoseconds():
+    assert step_time_s(0, 0.03) == 0.0
+    assert step_time_s(1000, 0.03) == 30_000_000_000 * 1e-9
+    assert step_time_s(7, 0.03) == 210_000_000 * 1e-9
