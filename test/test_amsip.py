@@ -82,3 +82,16 @@ def test_batch_equals_one_at_a_time(pa10):
         assert single.amsip[0] == pytest.approx(batch.amsip[b], rel=1e-12, abs=1e-15)
         volumes = [e.volume for e in evaluator.compute_ellipsoids(q)]
         np.testing.assert_allclose(volumes, batch.volumes[b], rtol=1e-9, atol=1e-15)
+
+
+def test_amsi_is_continuous_through_rank_deficient_configurations(planar4_long):
+    # 000 §V-A measures V_2 of a 4-link planar arm as an area whatever the configuration, so at
+    # q2 = 0 (link 2's ellipse degenerates) AMSI must not jump to a segment length.
+    evaluator = evaluator_for(planar4_long, ())
+    assert evaluator.nominal_ranks.tolist() == [1, 2, 1]
+    angles = np.array([-1e-6, 0.0, 1e-6])
+    configurations = np.array([[0.4, a, 0.5, 0.9] for a in angles])
+    result = evaluator.compute_batch(configurations)
+    assert result.ranks[:, 1].tolist() == [2, 1, 2]  # actual rank of 1M_2 drops exactly at q2 = 0
+    assert np.ptp(result.amsi) < 1e-5
+    assert result.volumes[1, 1] < 1e-12

@@ -21,6 +21,7 @@ from avoidman_ros.core.avoidance import (
     compute_ellipsoid_volumes,
     compute_first_avoidance_matrices,
     compute_manipulability,
+    compute_nominal_ranks,
     compute_null_space_projector,
     intermediate_tip_jacobians,
 )
@@ -63,6 +64,8 @@ class AmsipEvaluator:
         obstacle_potential: FIRAS potential of the intermediate links.
         joint_limit_barrier: Optional barrier added to U.
         link_weights: a_i of AMSI, (n-1,).
+        nominal_ranks: Dimension in which each link's volume is measured (000 §V-A), (n-1,):
+            the generic rank of ¹M_i over seeded random configurations.
     """
 
     def __init__(
@@ -79,6 +82,7 @@ class AmsipEvaluator:
         if weights.shape != (robot.nq - 1,) or np.any(weights < 0.0):
             raise ValueError(f"link_weights must be {robot.nq - 1} non-negative numbers, got {weights.tolist()}")
         self.link_weights: np.ndarray = weights
+        self.nominal_ranks: np.ndarray = _generic_ranks(robot)
 
     def compute_batch(self, configurations: np.ndarray) -> AmsipBatch:
         """AMSIP of a batch of configurations (B, n)."""
@@ -86,11 +90,8 @@ class AmsipEvaluator:
         state = self.robot.compute_chain_state(q)
         point_jacobians = self.robot.kinematics.compute_link_point_jacobians(state)
         task_jacobians = self.robot.compute_batch_task_jacobians(state)
-        null_projector = compute_null_space_projector(task_jacobians)
-        first_matrices = compute_first_avoidance_matrices(
-            intermediate_tip_jacobians(point_jacobians, self.robot.workspace_dimension), null_projector
-        )
-        ranks, volumes = compute_ellipsoid_volumes(first_matrices)
+        first_matrices = _first_matrices(self.robot, point_jacobians, task_jacobians)
+        ranks, volumes = compute_ellipsoid_volumes(first_matrices, nominal_ranks=self.nominal_ranks)
         amsi = compute_amsi(volumes, self.link_weights)
         clearances = self.obstacle_potential.compute_clearances(state)
         potential = self.obstacle_potential.compute_potential(clearances)
@@ -115,10 +116,38 @@ class AmsipEvaluator:
         )
 
     def compute_ellipsoids(self, q: np.ndarray) -> list[AvoidanceEllipsoid]:
-        """Full ellipsoids (axes, semi-axes) of the intermediate links of one configuration."""
-        point_jacobians = self.robot.compute_link_point_jacobians(q)
-        null_projector = compute_null_space_projector(self.robot.compute_task_jacobian(q))
-        first_matrices = compute_first_avoidance_matrices(
-            intermediate_tip_jacobians(point_jacobians, self.robot.workspace_dimension), null_projector
-        )
+        """Full ellipsoids (axes, semi-axes, actual rank) of the intermediate links of one configuration.
+
+        Uses the pinocchio reference path. Each ellipsoid's ``volume`` uses its actual rank; AMSI
+        uses :attr:`nominal_ranks`, which differ only at rank-deficient configurations.
+        """
+        jacobians = self.robot.compute_link_point_jacobians(q)
+        first_matrices = _first_matrices(self.robot, jacobians, self.robot.compute_task_jacobian(q))
         return [compute_ellipsoid(matrix) for matrix in first_matrices]
+
+
+def _first_matrices(robot: Robot, point_jacobians: np.ndarray, task_jacobians: np.ndarray) -> np.ndarray:
+    null_projector = compute_null_space_projector(task_jacobians)
+    return compute_first_avoidance_matrices(
+        intermediate_tip_jacobians(point_jacobians, robot.workspace_dimension), null_projector
+    )
+
+
+_NOMINAL_RANK_CACHE: dict[tuple[str, int], np.ndarray] = {}
+
+
+def _generic_ranks(robot: Robot, sample_count: int = 32) -> np.ndarray:
+    """Generic ranks of ¹M_i (cached per robot): rank-deficient configurations have measure zero,
+    so the maximum over a few seeded random configurations is the generic rank."""
+    key = (robot.name, id(robot))
+    if key not in _NOMINAL_RANK_CACHE:
+        rng = np.random.default_rng(0)
+        lower = np.maximum(robot.lower_limits_rad, -np.pi)
+        upper = np.minimum(robot.upper_limits_rad, np.pi)
+        q = rng.uniform(lower, upper, size=(sample_count, robot.nq))
+        state = robot.compute_chain_state(q)
+        matrices = _first_matrices(
+            robot, robot.kinematics.compute_link_point_jacobians(state), robot.compute_batch_task_jacobians(state)
+        )
+        _NOMINAL_RANK_CACHE[key] = compute_nominal_ranks(matrices)
+    return _NOMINAL_RANK_CACHE[key]

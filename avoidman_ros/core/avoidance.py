@@ -121,20 +121,50 @@ def compute_ellipsoid(matrix: np.ndarray, rank_tolerance: float = DEFAULT_RANK_T
 
 
 def compute_ellipsoid_volumes(
-    matrices: np.ndarray, rank_tolerance: float = DEFAULT_RANK_TOLERANCE
+    matrices: np.ndarray,
+    rank_tolerance: float = DEFAULT_RANK_TOLERANCE,
+    nominal_ranks: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ranks and volumes of stacked avoidance matrices (..., w, n).
+    """Ranks and volumes of stacked avoidance matrices (..., L, w, n).
+
+    Args:
+        matrices: Avoidance matrices.
+        rank_tolerance: Singular values at or below this count as zero for ``ranks``.
+        nominal_ranks: If given, (L,) the dimension in which each link's volume is measured
+            (000 §V-A: for m = 2, V_1 and V_{n-1} are lengths, the others areas). The volume is then
+            :math:`c_r \\prod_{k \\le r} \\sigma_k` with r the nominal rank, which goes continuously to
+            0 when the actual rank drops. Without it, r is the actual rank, and the volume jumps
+            (an area of ≈0 becomes a segment length) exactly at rank-deficient configurations.
 
     Returns:
-        ``(ranks, volumes)``, each of shape (...).
+        ``(ranks, volumes)``, each of shape (..., L): actual ranks, volumes.
     """
     singular_values = np.linalg.svd(matrices, compute_uv=False)  # (..., min(w, n)), descending
     nonzero = singular_values > rank_tolerance
     ranks = np.count_nonzero(nonzero, axis=-1)
-    products = np.prod(np.where(nonzero, singular_values, 1.0), axis=-1)
     ball_volumes = np.array([unit_ball_volume(r) for r in range(singular_values.shape[-1] + 1)])
-    volumes = np.where(ranks > 0, ball_volumes[ranks] * products, 0.0)
+    if nominal_ranks is None:
+        products = np.prod(np.where(nonzero, singular_values, 1.0), axis=-1)
+        volumes = np.where(ranks > 0, ball_volumes[ranks] * products, 0.0)
+        return ranks, volumes
+    nominal = np.asarray(nominal_ranks, dtype=int)
+    used = np.arange(singular_values.shape[-1]) < nominal[:, None]  # (L, k)
+    products = np.prod(np.where(used, singular_values, 1.0), axis=-1)
+    volumes = np.where(nominal > 0, ball_volumes[nominal] * products, 0.0)
     return ranks, volumes
+
+
+def compute_nominal_ranks(matrices: np.ndarray, rank_tolerance: float = DEFAULT_RANK_TOLERANCE) -> np.ndarray:
+    """Generic rank of each link's avoidance matrix: the largest rank over a sample of configurations.
+
+    Args:
+        matrices: ¹M_i of many configurations, (B, L, w, n).
+
+    Returns:
+        (L,) ranks (e.g. 1, 2, ..., 2, 1 for a planar arm; 0, 0, 1, 1, 0, 0 for the PA10 5-D task).
+    """
+    ranks, _ = compute_ellipsoid_volumes(matrices, rank_tolerance)
+    return ranks.max(axis=0)
 
 
 def compute_amsi(volumes: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

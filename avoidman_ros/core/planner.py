@@ -1,0 +1,1482 @@
+"""Imaginary-manipulator planning: the 1-step GA with niching, reachability DP, offline baseline.
+
+The multi-preview controller of 000 §VI needs, at the current time t and at the future times
+:math:`t_i^* = t + i\\hat t` (i = 1..p), the configurations of highest AMSIP that put the hand on
+the previewed targets :math:`r_d(t_i^*)` — the "imaginary manipulators" :math:`q_d(t_i^*)` — and
+among those a *reachable* sequence (000 §II, Fig. 2). This module provides:
+
+* :class:`OneStepGeneticAlgorithm`: a generic GA over (continuous parameters, discrete branch)
+  whose population lives across control periods and advances a fixed number of generations per
+  call (one, in the seeds' real-time "1-step GA", ALGORITHMS §4), with niching by clearing
+  (Pétrowski 1996) so that several peaks survive (the AMSIP landscape is multi-peaked, 000 Fig. 9).
+* :func:`compute_reachable_sequence`: dynamic programming over layered candidate nodes with the
+  joint-speed reachability constraint and the collision (S < 0) exclusion (000 §II).
+* :class:`ImaginaryManipulatorPlanner`: one GA population per future index i, fitness = AMSIP of
+  the closed-form IK configuration (core/ik.py), all populations evaluated in one batch.
+* :class:`PathPlanner`: the offline p = ∞ baseline (000 §VI–VII-B): dense candidates at every
+  sample time of the whole trajectory, DP over time.
+
+No rclpy here. Angles in rad, lengths in m, times in s.
+"""
+
+from __future__ import annotations
+
+import abc
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from avoidman_ros.core.amsip import AmsipEvaluator
+from avoidman_ros.core.geometry import Primitive
+from avoidman_ros.core.ik import (
+    PA10_DH_D_M,
+    IKSolution,
+    Pa10ArmAngleIK,
+    Pa10Target,
+    PlanarRedundancy,
+    RedundancyParametrization,
+)
+from avoidman_ros.core.potential import FirasPotential, JointLimitBarrier, ObstaclePotential
+from avoidman_ros.core.robot import HandTarget, Robot, TaskKind
+
+#: Fitness function of the GA: (parameters (P, d), branches (P,)) -> (fitness (P,), feasible (P,))
+#: or (fitness, feasible, configurations (P, n), amsip (P,)) to attach payloads to the peaks.
+FitnessFunction = Callable[[np.ndarray, np.ndarray], tuple]
+
+
+# ==============================================================================================
+# Data types
+# ==============================================================================================
+
+
+@dataclass(frozen=True, eq=False)
+class Peak:
+    """One niche winner of a GA population.
+
+    Attributes:
+        parameters: ``(d,)`` redundancy parameters (rad for the arm parametrisations).
+        branch: IK branch index.
+        fitness: GA fitness of the winner at its last evaluation.
+        configuration: ``(n,)`` joint angles in rad of the imaginary manipulator, or None when the
+            GA is used on a plain function.
+        amsip: AMSIP S of ``configuration`` (000 eq.22); equals ``fitness`` for a plain function.
+    """
+
+    parameters: np.ndarray
+    branch: int
+    fitness: float
+    configuration: np.ndarray | None
+    amsip: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlannerOutput:
+    """Imaginary manipulators at the future times and the chosen reachable sequence (DESIGN.md).
+
+    Attributes:
+        time_s: Current time t in s.
+        future_times_s: ``(p,)`` :math:`t_i^* = t + i\\hat t` in s.
+        configurations: ``(p, n)`` :math:`q_d(t_i^*)` of the chosen sequence in rad. Rows that are not
+            ``valid`` hold the last valid row (or the current configuration if none) so that a
+            consumer forgetting the mask holds still rather than jumps.
+        amsip: ``(p,)`` S of each chosen :math:`q_d`; −inf where not ``valid``.
+        valid: ``(p,)`` bool: a :math:`q_d` exists for :math:`t_i^*` (target visible, IK-feasible,
+            collision-free and on the chosen reachable sequence).
+        peaks: Per i, the feasible niche winners (best first); empty where the target is invisible.
+    """
+
+    time_s: float
+    future_times_s: np.ndarray
+    configurations: np.ndarray
+    amsip: np.ndarray
+    valid: np.ndarray
+    peaks: list[list[Peak]]
+
+
+@dataclass(frozen=True)
+class ReachableSequence:
+    """Result of :func:`compute_reachable_sequence`.
+
+    Attributes:
+        indices: Chosen node index at each level 0..depth−1.
+        total_score: Sum of the chosen nodes' scores (−inf when depth = 0).
+        depth: Number of consecutive levels, from the first, that some sequence reaches.
+    """
+
+    indices: tuple[int, ...]
+    total_score: float
+    depth: int
+
+
+@dataclass(frozen=True, eq=False)
+class PlannedPath:
+    """Offline configuration path of :class:`PathPlanner` (p = ∞, 000 §VI–VII-B).
+
+    Attributes:
+        times_s: ``(T,)`` increasing sample times in s.
+        configurations: ``(T, n)`` planned joint angles in rad; row 0 is the initial configuration.
+            Rows past the last valid one repeat it (the plan holds).
+        amsip: ``(T,)`` S of each row; −inf where not ``valid``.
+        valid: ``(T,)`` bool, a valid prefix: the DP reached this sample.
+    """
+
+    times_s: np.ndarray
+    configurations: np.ndarray
+    amsip: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def times(self) -> np.ndarray:
+        """Alias of :attr:`times_s`."""
+        return self.times_s
+
+    @property
+    def depth(self) -> int:
+        """Number of valid samples (a prefix)."""
+        return int(np.count_nonzero(self.valid))
+
+    @property
+    def total_amsip(self) -> float:
+        """Sum of S over the valid samples after the initial one (the DP objective)."""
+        return float(np.sum(self.amsip[1 : self.depth])) if self.depth > 1 else 0.0
+
+    def compute_configuration(self, time_s: float) -> np.ndarray:
+        """Planned configuration at ``time_s`` by linear interpolation, (n,) rad.
+
+        Clamped to the first / last valid sample outside the valid time span.
+        """
+        depth = max(self.depth, 1)
+        times = self.times_s[:depth]
+        configurations = self.configurations[:depth]
+        if depth == 1 or time_s <= times[0]:
+            return configurations[0].copy()
+        if time_s >= times[-1]:
+            return configurations[-1].copy()
+        k = int(np.searchsorted(times, time_s, side="right")) - 1
+        fraction = (time_s - times[k]) / (times[k + 1] - times[k])
+        return configurations[k] + fraction * (configurations[k + 1] - configurations[k])
+
+    def compute_velocity(self, time_s: float) -> np.ndarray:
+        """Planned joint velocity at ``time_s``: slope of the containing segment, (n,) rad/s.
+
+        Zero outside the valid time span (the plan holds there); at a sample time the slope of the
+        segment that starts there is returned.
+        """
+        depth = self.depth
+        n = self.configurations.shape[1]
+        times = self.times_s[:depth]
+        if depth < 2 or time_s < times[0] or time_s >= times[-1]:
+            return np.zeros(n)
+        k = int(np.searchsorted(times, time_s, side="right")) - 1
+        return (self.configurations[k + 1] - self.configurations[k]) / (times[k + 1] - times[k])
+
+
+# ==============================================================================================
+# Genetic algorithm
+# ==============================================================================================
+
+
+@dataclass(frozen=True)
+class GeneticAlgorithmSettings:
+    """Settings of :class:`OneStepGeneticAlgorithm` (the seeds leave them open, ALGORITHMS §4).
+
+    Attributes:
+        population_size: P individuals per population.
+        mutation_rate: Probability that a gene receives Gaussian noise.
+        mutation_scale: Standard deviation of that noise as a fraction of the bound width.
+        crossover_rate: Probability that a child is a blend of two parents (else a copy).
+        niche_radius: Clearing radius in parameter units (rad for the arm parametrisations).
+        peak_count: Maximum number of peaks returned.
+        elite_count: Maximum number of feasible niche winners copied unchanged to the next
+            generation (they are re-evaluated there, so a moving optimum is tracked, 000 §VI).
+        branch_mutation_rate: Probability that a child jumps to another random branch.
+        tournament_size: Individuals per selection tournament.
+        immigrant_count: Uniformly random newcomers per generation, so that peaks that appear
+            over time (000 Fig. 9) are discovered.
+        blend_alpha: BLX-α extension of the blend interval beyond the two parents.
+        mating_radius_factor: Parents mate (blend) only if in the same branch and within this
+            many niche radii; otherwise the child is a mutated copy of the first parent.
+    """
+
+    population_size: int = 64
+    mutation_rate: float = 0.3
+    mutation_scale: float = 0.03
+    crossover_rate: float = 0.6
+    niche_radius: float = 0.3
+    peak_count: int = 5
+    elite_count: int = 8
+    branch_mutation_rate: float = 0.05
+    tournament_size: int = 2
+    immigrant_count: int = 4
+    blend_alpha: float = 0.3
+    mating_radius_factor: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.population_size < 2:
+            raise ValueError(f"population_size must be >= 2, got {self.population_size}")
+        for name in ("mutation_rate", "crossover_rate", "branch_mutation_rate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {value}")
+        if not self.mutation_scale >= 0.0:
+            raise ValueError(f"mutation_scale must be >= 0, got {self.mutation_scale}")
+        if not self.niche_radius >= 0.0:
+            raise ValueError(f"niche_radius must be >= 0, got {self.niche_radius}")
+        if self.peak_count < 1:
+            raise ValueError(f"peak_count must be >= 1, got {self.peak_count}")
+        if self.elite_count < 0 or self.immigrant_count < 0:
+            raise ValueError("elite_count and immigrant_count must be >= 0")
+        if self.elite_count + self.immigrant_count >= self.population_size:
+            raise ValueError(
+                f"elite_count + immigrant_count must be < population_size={self.population_size},"
+                f" got {self.elite_count} + {self.immigrant_count}"
+            )
+        if self.tournament_size < 1:
+            raise ValueError(f"tournament_size must be >= 1, got {self.tournament_size}")
+        if not self.blend_alpha >= 0.0:
+            raise ValueError(f"blend_alpha must be >= 0, got {self.blend_alpha}")
+        if not self.mating_radius_factor >= 0.0:
+            raise ValueError(f"mating_radius_factor must be >= 0, got {self.mating_radius_factor}")
+
+
+class OneStepGeneticAlgorithm:
+    """Real-time GA over (parameters, branch) with niching by clearing (ALGORITHMS §4).
+
+    One generation is: evaluate the whole current population with the fitness of *now*, clear
+    the niches, report the peaks, breed the next population (elites + offspring + immigrants).
+    The population persists between calls, so with one generation per control period the search
+    keeps following optima that move as the targets move (the seeds' 1-step GA, 000 §VI, 001 §3).
+    Elites are carried over *and re-evaluated*, so their fitness is never stale.
+
+    Ranking (feasibility rule, then clearing): feasible before infeasible, then niche winners
+    before cleared individuals, then fitness. Infeasible individuals (no IK solution) carry no
+    information in the seeds' landscape (constant 0, 002 Fig. 17), so they never outrank a
+    feasible one.
+
+    Clearing (Pétrowski 1996, capacity 1): in rank order, an individual not yet cleared becomes
+    a niche winner and clears every other individual of the *same branch* within
+    ``niche_radius`` (wrapped distance if ``periodic``). Different branches are different niches.
+
+    The population can also be driven step by step (ask/tell): read :attr:`parameters` and
+    :attr:`branches`, evaluate them, then call :meth:`advance` — the planner does so to evaluate
+    several populations in one batch.
+
+    Attributes:
+        parameter_lower: ``(d,)`` lower bounds.
+        parameter_upper: ``(d,)`` upper bounds.
+        branch_count: Number of branches (indices 0..branch_count−1).
+        settings: The GA settings.
+        periodic: Parameters are angles: bounds wrap around, distances are wrapped.
+        rng: The random generator (the only source of randomness).
+        parameters: ``(P, d)`` current (to-be-evaluated) population.
+        branches: ``(P,)`` int current branches.
+        generation: Number of generations run so far.
+        last_fitness: ``(P,)`` fitness of the last evaluated population (None before any).
+        last_feasible: ``(P,)`` feasibility of the last evaluated population.
+        last_winners: Indices (into the last evaluated population) of its niche winners, best first.
+    """
+
+    parameter_lower: np.ndarray
+    parameter_upper: np.ndarray
+    branch_count: int
+    settings: GeneticAlgorithmSettings
+    periodic: bool
+    rng: np.random.Generator
+    parameters: np.ndarray
+    branches: np.ndarray
+    generation: int
+    last_fitness: np.ndarray | None
+    last_feasible: np.ndarray | None
+    last_winners: np.ndarray
+
+    def __init__(
+        self,
+        parameter_lower: np.ndarray,
+        parameter_upper: np.ndarray,
+        branch_count: int = 1,
+        population_size: int = 64,
+        mutation_rate: float = 0.3,
+        mutation_scale: float = 0.03,
+        crossover_rate: float = 0.6,
+        niche_radius: float = 0.3,
+        peak_count: int = 5,
+        elite_count: int = 8,
+        periodic: bool = False,
+        rng: np.random.Generator | None = None,
+        branch_mutation_rate: float = 0.05,
+        tournament_size: int = 2,
+        immigrant_count: int = 4,
+        blend_alpha: float = 0.3,
+        mating_radius_factor: float = 3.0,
+    ) -> None:
+        """Create the GA with a uniformly random initial population.
+
+        Args:
+            parameter_lower: ``(d,)`` lower bounds.
+            parameter_upper: ``(d,)`` upper bounds (> lower).
+            branch_count: Number of discrete branches (≥ 1).
+            population_size: See :class:`GeneticAlgorithmSettings` (same for the next arguments).
+            mutation_rate: Per-gene mutation probability.
+            mutation_scale: Mutation standard deviation as a fraction of the bound width.
+            crossover_rate: Blend-crossover probability.
+            niche_radius: Clearing radius in parameter units.
+            peak_count: Maximum number of peaks returned.
+            elite_count: Maximum number of niche winners kept unchanged.
+            periodic: True if the parameters are angles that wrap at the bounds.
+            rng: Random generator; a fresh ``default_rng(0)`` if None (deterministic).
+            branch_mutation_rate: Probability of a jump to another branch.
+            tournament_size: Tournament size of the selection.
+            immigrant_count: Random newcomers per generation.
+            blend_alpha: BLX-α of the crossover.
+            mating_radius_factor: Mating restriction, in niche radii.
+        """
+        settings = GeneticAlgorithmSettings(
+            population_size=population_size,
+            mutation_rate=mutation_rate,
+            mutation_scale=mutation_scale,
+            crossover_rate=crossover_rate,
+            niche_radius=niche_radius,
+            peak_count=peak_count,
+            elite_count=elite_count,
+            branch_mutation_rate=branch_mutation_rate,
+            tournament_size=tournament_size,
+            immigrant_count=immigrant_count,
+            blend_alpha=blend_alpha,
+            mating_radius_factor=mating_radius_factor,
+        )
+        self._setup(parameter_lower, parameter_upper, branch_count, settings, periodic, rng)
+
+    @classmethod
+    def from_settings(
+        cls,
+        parameter_lower: np.ndarray,
+        parameter_upper: np.ndarray,
+        branch_count: int,
+        settings: GeneticAlgorithmSettings,
+        periodic: bool,
+        rng: np.random.Generator,
+    ) -> "OneStepGeneticAlgorithm":
+        """Create the GA from a :class:`GeneticAlgorithmSettings`."""
+        ga = cls.__new__(cls)
+        ga._setup(parameter_lower, parameter_upper, branch_count, settings, periodic, rng)
+        return ga
+
+    def _setup(
+        self,
+        parameter_lower: np.ndarray,
+        parameter_upper: np.ndarray,
+        branch_count: int,
+        settings: GeneticAlgorithmSettings,
+        periodic: bool,
+        rng: np.random.Generator | None,
+    ) -> None:
+        self.parameter_lower = np.atleast_1d(np.asarray(parameter_lower, dtype=float)).copy()
+        self.parameter_upper = np.atleast_1d(np.asarray(parameter_upper, dtype=float)).copy()
+        if self.parameter_lower.shape != self.parameter_upper.shape or self.parameter_lower.ndim != 1:
+            raise ValueError("parameter_lower and parameter_upper must be (d,) arrays of the same d")
+        if not np.all(self.parameter_upper > self.parameter_lower):
+            raise ValueError("parameter_upper must exceed parameter_lower in every dimension")
+        if int(branch_count) < 1:
+            raise ValueError(f"branch_count must be >= 1, got {branch_count}")
+        self.branch_count = int(branch_count)
+        self.settings = settings
+        self.periodic = bool(periodic)
+        self.rng = np.random.default_rng(0) if rng is None else rng
+        self._width = self.parameter_upper - self.parameter_lower
+        self.parameters, self.branches = self._sample(settings.population_size)
+        # Replacement priority of the pending population for inject(): higher = keep longer.
+        # Elites get their rank; bred and random individuals are unevaluated and rank lowest.
+        self._keep_priority = np.zeros(settings.population_size)
+        self.generation = 0
+        self.last_fitness = None
+        self.last_feasible = None
+        self.last_winners = np.zeros(0, dtype=int)
+
+    # -- properties ----------------------------------------------------------------------------
+
+    @property
+    def parameter_dimension(self) -> int:
+        """Number d of continuous parameters."""
+        return int(self.parameter_lower.size)
+
+    @property
+    def population_size(self) -> int:
+        """Number P of individuals."""
+        return self.settings.population_size
+
+    # -- geometry of the parameter space ---------------------------------------------------------
+
+    def _sample(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        shape = (count, self.parameter_dimension)
+        parameters = self.rng.uniform(self.parameter_lower, self.parameter_upper, size=shape)
+        branches = self.rng.integers(0, self.branch_count, size=count)
+        return parameters, branches
+
+    def _bound(self, parameters: np.ndarray) -> np.ndarray:
+        """Bring parameters back inside the bounds: wrap if periodic, clip otherwise."""
+        if self.periodic:
+            return self.parameter_lower + np.mod(parameters - self.parameter_lower, self._width)
+        return np.clip(parameters, self.parameter_lower, self.parameter_upper)
+
+    def _difference(self, to: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """``to − start``, the shortest way round if periodic."""
+        difference = to - start
+        if self.periodic:
+            difference = difference - self._width * np.round(difference / self._width)
+        return difference
+
+    def compute_distances(self, parameters: np.ndarray, branches: np.ndarray) -> np.ndarray:
+        """Pairwise niche distances of a population, ``(P, P)``; +inf across branches.
+
+        Args:
+            parameters: ``(P, d)`` parameters.
+            branches: ``(P,)`` branches.
+
+        Returns:
+            Euclidean distances in parameter units (wrapped if periodic).
+        """
+        difference = np.abs(parameters[:, None, :] - parameters[None, :, :])
+        if self.periodic:
+            # Shortest way round the circle of circumference = the bound width.
+            difference = np.mod(difference, self._width)
+            difference = np.minimum(difference, self._width - difference)
+        distances = np.sqrt(np.einsum("ijk,ijk->ij", difference, difference))
+        return np.where(branches[:, None] == branches[None, :], distances, np.inf)
+
+    # -- niching and ranking -----------------------------------------------------------------------
+
+    def compute_clearing(
+        self, parameters: np.ndarray, branches: np.ndarray, fitness: np.ndarray, feasible: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Clearing with capacity 1 (Pétrowski 1996) and the selection ranks.
+
+        Args:
+            parameters: ``(P, d)`` evaluated population.
+            branches: ``(P,)`` its branches.
+            fitness: ``(P,)`` fitness (higher is better; NaN counts as −inf).
+            feasible: ``(P,)`` bool.
+
+        Returns:
+            Tuple ``(winners, ranks)``: niche-winner indices in rank order (best first), and
+            ``(P,)`` int ranks, 0 the best (feasible, winner, fitness; lexicographic).
+        """
+        fitness = np.where(np.isnan(fitness), -np.inf, np.asarray(fitness, dtype=float))
+        feasible = np.asarray(feasible, dtype=bool)
+        count = fitness.shape[0]
+        # Feasible first, then by fitness descending; stable so ties keep the population order.
+        order = np.lexsort((-fitness, ~feasible))
+        distances = self.compute_distances(parameters, branches)
+        inside = distances <= self.settings.niche_radius
+        cleared = np.zeros(count, dtype=bool)
+        is_winner = np.zeros(count, dtype=bool)
+        for index in order:
+            if cleared[index]:
+                continue
+            is_winner[index] = True
+            cleared |= inside[index]
+        winners = order[is_winner[order]]
+        rank_order = np.lexsort((-fitness, ~is_winner, ~feasible))
+        ranks = np.empty(count, dtype=int)
+        ranks[rank_order] = np.arange(count)
+        return winners, ranks
+
+    # -- the generation ----------------------------------------------------------------------------
+
+    def advance(
+        self,
+        fitness: np.ndarray,
+        feasible: np.ndarray,
+        configurations: np.ndarray | None = None,
+        amsip: np.ndarray | None = None,
+    ) -> list[Peak]:
+        """Complete one generation from the evaluation of the current population (tell).
+
+        Args:
+            fitness: ``(P,)`` fitness of :attr:`parameters` / :attr:`branches`.
+            feasible: ``(P,)`` bool; infeasible individuals are never peaks nor elites.
+            configurations: Optional ``(P, n)`` payload copied into the peaks.
+            amsip: Optional ``(P,)`` payload copied into the peaks (default: the fitness).
+
+        Returns:
+            Up to ``peak_count`` feasible niche winners of the evaluated population, best first.
+        """
+        settings = self.settings
+        size = settings.population_size
+        fitness = np.asarray(fitness, dtype=float).reshape(size)
+        feasible = np.asarray(feasible, dtype=bool).reshape(size)
+        winners, ranks = self.compute_clearing(self.parameters, self.branches, fitness, feasible)
+        feasible_winners = winners[feasible[winners]]
+        peaks = [
+            Peak(
+                parameters=self.parameters[index].copy(),
+                branch=int(self.branches[index]),
+                fitness=float(fitness[index]),
+                configuration=None if configurations is None else np.array(configurations[index], dtype=float),
+                amsip=float(fitness[index] if amsip is None else amsip[index]),
+            )
+            for index in feasible_winners[: settings.peak_count]
+        ]
+        self.last_fitness = fitness.copy()
+        self.last_feasible = feasible.copy()
+        self.last_winners = winners.copy()
+        self._breed(ranks, feasible_winners)
+        self.generation += 1
+        return peaks
+
+    def _breed(self, ranks: np.ndarray, feasible_winners: np.ndarray) -> None:
+        """Next population = elites, then offspring, then immigrants."""
+        settings = self.settings
+        size = settings.population_size
+        d = self.parameter_dimension
+        elites = feasible_winners[: settings.elite_count]
+        offspring_count = size - elites.size - settings.immigrant_count
+
+        # Tournament selection on the ranks (scale-free: AMSIP magnitudes differ between robots).
+        contenders = self.rng.integers(0, size, size=(2, offspring_count, settings.tournament_size))
+        contender_ranks = ranks[contenders]
+        pick = np.argmin(contender_ranks, axis=-1)
+        parents = np.take_along_axis(contenders, pick[..., None], axis=-1)[..., 0]  # (2, C)
+        first, second = self.parameters[parents[0]], self.parameters[parents[1]]
+
+        # BLX-α blend along the (wrapped) segment between the parents, with mating restriction:
+        # only parents of the same branch within mating_radius mate, since a blend of two
+        # different peaks usually lands in a valley between them.
+        difference = self._difference(second, first)
+        mates = (self.branches[parents[0]] == self.branches[parents[1]]) & (
+            np.sqrt(np.sum(difference * difference, axis=-1)) <= settings.mating_radius_factor * settings.niche_radius
+        )
+        blend = self.rng.uniform(-settings.blend_alpha, 1.0 + settings.blend_alpha, size=(offspring_count, d))
+        crossing = (self.rng.random(offspring_count) < settings.crossover_rate) & mates
+        children = first + np.where(crossing[:, None], blend, 0.0) * difference
+        child_branches = self.branches[parents[0]].copy()
+
+        # Gaussian mutation, per gene; a child that is neither blended nor mutated would be a
+        # clone (cleared at once, a wasted evaluation), so one of its genes is mutated.
+        mutate = self.rng.random((offspring_count, d)) < settings.mutation_rate
+        forced_gene = self.rng.integers(0, d, size=offspring_count)
+        clone = ~crossing & ~mutate.any(axis=-1)
+        mutate[np.flatnonzero(clone), forced_gene[clone]] = True
+        noise = self.rng.normal(0.0, 1.0, size=(offspring_count, d)) * (settings.mutation_scale * self._width)
+        children = self._bound(children + np.where(mutate, noise, 0.0))
+
+        # Branch mutation: a jump to another branch (same parameters, other IK solution).
+        if self.branch_count > 1:
+            jump = self.rng.random(offspring_count) < settings.branch_mutation_rate
+            shift = self.rng.integers(1, self.branch_count, size=offspring_count)
+            child_branches = np.where(jump, (child_branches + shift) % self.branch_count, child_branches)
+
+        immigrants, immigrant_branches = self._sample(settings.immigrant_count)
+        self.parameters = np.concatenate([self.parameters[elites], children, immigrants], axis=0)
+        self.branches = np.concatenate([self.branches[elites], child_branches, immigrant_branches]).astype(int)
+        self._keep_priority = np.concatenate(
+            [np.arange(elites.size, 0, -1, dtype=float), np.zeros(offspring_count + settings.immigrant_count)]
+        )
+
+    def inject(self, parameters: np.ndarray, branches: np.ndarray) -> np.ndarray:
+        """Replace the worst pending individuals by given ones (evaluated at the next generation).
+
+        The planner injects the actual arm's parameters every period so that the GA always
+        evaluates where the arm is. Unevaluated offspring and immigrants are replaced first (the
+        last ones first), elites only if more individuals are injected than there are non-elites.
+
+        Args:
+            parameters: ``(k, d)`` parameters (wrapped / clipped into the bounds).
+            branches: ``(k,)`` branches (or a scalar).
+
+        Returns:
+            ``(k,)`` int population slots that now hold the injected individuals.
+        """
+        parameters = np.asarray(parameters, dtype=float).reshape(-1, self.parameter_dimension)
+        count = parameters.shape[0]
+        if count > self.population_size:
+            raise ValueError(f"cannot inject {count} individuals into a population of {self.population_size}")
+        branches = np.broadcast_to(np.asarray(branches, dtype=int), (count,))
+        if np.any((branches < 0) | (branches >= self.branch_count)):
+            raise ValueError(f"branches must be in 0..{self.branch_count - 1}")
+        # Lowest priority first; among equals, the last slots first.
+        order = np.lexsort((-np.arange(self.population_size), self._keep_priority))
+        slots = order[:count]
+        self.parameters = self.parameters.copy()
+        self.branches = self.branches.copy()
+        self.parameters[slots] = self._bound(parameters)
+        self.branches[slots] = branches
+        self._keep_priority[slots] = np.inf
+        return slots
+
+    def evolve(self, fitness_fn: FitnessFunction, generations: int = 1) -> list[Peak]:
+        """Run exactly ``generations`` generations (one per control period in the 1-step GA).
+
+        Args:
+            fitness_fn: ``(parameters (P, d), branches (P,)) -> (fitness (P,), feasible (P,))``,
+                optionally returning ``(fitness, feasible, configurations (P, n), amsip (P,))``.
+            generations: Number of generations (≥ 1).
+
+        Returns:
+            The peaks of the last evaluated generation, best first.
+        """
+        if generations < 1:
+            raise ValueError(f"generations must be >= 1, got {generations}")
+        peaks: list[Peak] = []
+        for _ in range(generations):
+            result = fitness_fn(self.parameters, self.branches)
+            peaks = self.advance(*result)
+        return peaks
+
+
+# ==============================================================================================
+# Reachability dynamic programming (000 §II, Fig. 2)
+# ==============================================================================================
+
+
+#: Above this many node pairs per level the DP transition uses spatial hashing (same result).
+DENSE_TRANSITION_PAIRS = 262144
+
+
+def _compute_transitions_dense(
+    previous_configurations: np.ndarray,
+    previous_values: np.ndarray,
+    configurations: np.ndarray,
+    steps: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Best reachable predecessor of every node, all pairs (small levels)."""
+    # Joint by joint keeps the memory at k_{i-1} × k_i whatever n.
+    reach = np.broadcast_to(np.isfinite(previous_values)[:, None], (previous_values.size, configurations.shape[0]))
+    for joint in range(configurations.shape[1]):
+        reach = reach & (
+            np.abs(configurations[None, :, joint] - previous_configurations[:, None, joint]) <= steps[joint]
+        )
+    candidates = np.where(reach, previous_values[:, None], -np.inf)
+    best_previous = np.argmax(candidates, axis=0)
+    return candidates[best_previous, np.arange(configurations.shape[0])], best_previous
+
+
+def _compute_transitions_hashed(
+    previous_configurations: np.ndarray,
+    previous_values: np.ndarray,
+    configurations: np.ndarray,
+    steps: np.ndarray,
+    hash_joints: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Same as the dense transition, enumerating only pairs in neighbouring hash cells.
+
+    With cells of one step per hashed joint, :math:`|\\Delta q_j| \\le s_j` implies the cell indices
+    differ by at most one, so the 3^h neighbouring cells hold every reachable predecessor: exact.
+    Ties go to the lowest predecessor index, as in the dense transition.
+    """
+    count = configurations.shape[0]
+    best_value = np.full(count, -np.inf)
+    best_previous = np.zeros(count, dtype=int)
+    alive = np.flatnonzero(np.isfinite(previous_values))
+    if alive.size == 0 or count == 0:
+        return best_value, best_previous
+    scale = steps[hash_joints]
+    cells_previous = np.floor(previous_configurations[alive][:, hash_joints] / scale).astype(np.int64)
+    cells = np.floor(configurations[:, hash_joints] / scale).astype(np.int64)
+    low = np.minimum(cells_previous.min(axis=0), cells.min(axis=0)) - 1
+    extent = np.maximum(cells_previous.max(axis=0), cells.max(axis=0)) - low + 2
+
+    def cell_key(cell: np.ndarray) -> np.ndarray:
+        key = np.zeros(cell.shape[0], dtype=np.int64)
+        for k in range(cell.shape[1]):
+            key = key * extent[k] + (cell[:, k] - low[k])
+        return key
+
+    keys_previous = cell_key(cells_previous)
+    # Stable: inside a cell the predecessors stay in increasing index order (tie rule below).
+    order = np.argsort(keys_previous, kind="stable")
+    sorted_keys = keys_previous[order]
+    sorted_index = alive[order]
+    sorted_values = previous_values[sorted_index]
+    previous_columns = np.ascontiguousarray(previous_configurations[sorted_index].T)  # (n, K_alive)
+    columns = np.ascontiguousarray(configurations.T)  # (n, K)
+    for offset in itertools.product((-1, 0, 1), repeat=hash_joints.size):
+        keys = cell_key(cells + np.asarray(offset, dtype=np.int64))
+        left = np.searchsorted(sorted_keys, keys, side="left")
+        counts = np.searchsorted(sorted_keys, keys, side="right") - left
+        occupied = np.flatnonzero(counts)
+        if occupied.size == 0:
+            continue
+        run_counts = counts[occupied]
+        total = int(run_counts.sum())
+        run_starts = np.cumsum(run_counts) - run_counts
+        # Pair p belongs to run r (next node occupied[r]); its predecessor sits at sorted position
+        # left + (p − run start): every run is one cell, contiguous in the sorted order.
+        run_of_pair = np.repeat(np.arange(occupied.size), run_counts)
+        position = np.repeat(left[occupied] - run_starts, run_counts) + np.arange(total)
+        next_index = occupied[run_of_pair]
+        within = np.ones(total, dtype=bool)
+        for joint in range(columns.shape[0]):
+            within &= np.abs(columns[joint][next_index] - previous_columns[joint][position]) <= steps[joint]
+        values = np.where(within, sorted_values[position], -np.inf)
+        run_best = np.maximum.reduceat(values, run_starts)
+        # First position reaching the run's best = lowest predecessor index among the ties.
+        hits = np.flatnonzero((values == run_best[run_of_pair]) & within)
+        if hits.size == 0:
+            continue
+        runs, first = np.unique(run_of_pair[hits], return_index=True)
+        candidate_value = run_best[runs]
+        candidate_previous = sorted_index[position[hits[first]]]
+        targets = occupied[runs]
+        current_value, current_previous = best_value[targets], best_previous[targets]
+        better = (candidate_value > current_value) | (
+            (candidate_value == current_value) & (candidate_previous < current_previous)
+        )
+        best_value[targets[better]] = candidate_value[better]
+        best_previous[targets[better]] = candidate_previous[better]
+    return best_value, best_previous
+
+
+def _choose_hash_joints(
+    previous_configurations: np.ndarray, configurations: np.ndarray, steps: np.ndarray, count: int
+) -> np.ndarray:
+    """The ``count`` joints whose value span is largest in steps: the most selective cells."""
+    usable = np.isfinite(steps) & (steps > 0.0)
+    both = np.concatenate([previous_configurations, configurations], axis=0)
+    span = np.where(usable, (both.max(axis=0) - both.min(axis=0)) / np.where(usable, steps, 1.0), -1.0)
+    chosen = np.argsort(-span, kind="stable")[:count]
+    return np.sort(chosen[span[chosen] > 1.0])
+
+
+def compute_reachable_sequence(
+    root_configuration: np.ndarray,
+    level_configurations: Sequence[np.ndarray],
+    level_scores: Sequence[np.ndarray],
+    max_joint_steps: np.ndarray,
+    minimum_score: float = 0.0,
+    hash_joint_count: int = 3,
+) -> ReachableSequence:
+    """Best reachable sequence through layered nodes (000 §II): DP over the levels.
+
+    Level 0 follows the root (the current configuration). A node of level i can follow a node of
+    level i−1 if every joint moves by at most its step bound, :math:`|q_{b,j} - q_{a,j}| \\le
+    \\Delta_{i,j}` (the actual joint values: the arm must really travel that far). Nodes whose
+    score is below ``minimum_score`` (S < 0 is a collision, 000 §II) or not finite are excluded.
+    Among the sequences that reach the deepest level, the one of highest total score wins; so a
+    sequence through the best first node that leads only into collisions later is not chosen.
+
+    Transitions are vectorised over all node pairs for small levels; for large ones (the offline
+    planner's thousands of candidates per sample) the pairs are enumerated through a spatial hash
+    on ``hash_joint_count`` joints, which gives the same result.
+
+    Args:
+        root_configuration: ``(n,)`` configuration before level 0.
+        level_configurations: Per level i, ``(k_i, n)`` node configurations.
+        level_scores: Per level i, ``(k_i,)`` node scores (AMSIP).
+        max_joint_steps: ``(n,)`` or ``(L, n)`` largest allowed move of each joint into level i
+            (e.g. :math:`v_{max,j}\\,\\hat t`).
+        minimum_score: Nodes scoring below this are excluded.
+        hash_joint_count: Joints used by the spatial hash of large levels (0 = always dense).
+
+    Returns:
+        The chosen :class:`ReachableSequence` (ties: lowest node index).
+    """
+    levels = len(level_configurations)
+    if len(level_scores) != levels:
+        raise ValueError("level_configurations and level_scores must have the same length")
+    root = np.asarray(root_configuration, dtype=float).reshape(1, -1)
+    n = root.shape[1]
+    steps = np.asarray(max_joint_steps, dtype=float)
+    steps = np.broadcast_to(steps, (levels, n)) if steps.ndim == 1 else steps.reshape(levels, n)
+
+    previous_configurations = root
+    previous_values = np.zeros(1)
+    back_pointers: list[np.ndarray] = []
+    final_values = np.zeros(0)
+    for level in range(levels):
+        configurations = np.asarray(level_configurations[level], dtype=float).reshape(-1, n)
+        scores = np.asarray(level_scores[level], dtype=float).reshape(-1)
+        allowed = np.isfinite(scores) & (scores >= minimum_score)
+        configurations_allowed = configurations[allowed]
+        if configurations_allowed.shape[0] == 0:
+            break
+        hash_joints = np.zeros(0, dtype=int)
+        if hash_joint_count > 0 and previous_values.size * configurations_allowed.shape[0] > DENSE_TRANSITION_PAIRS:
+            hash_joints = _choose_hash_joints(
+                previous_configurations, configurations_allowed, steps[level], hash_joint_count
+            )
+        if hash_joints.size:
+            best_value, best_allowed = _compute_transitions_hashed(
+                previous_configurations, previous_values, configurations_allowed, steps[level], hash_joints
+            )
+        else:
+            best_value, best_allowed = _compute_transitions_dense(
+                previous_configurations, previous_values, configurations_allowed, steps[level]
+            )
+        values = np.full(configurations.shape[0], -np.inf)
+        values[allowed] = np.where(np.isfinite(best_value), best_value + scores[allowed], -np.inf)
+        best_previous = np.zeros(configurations.shape[0], dtype=int)
+        best_previous[allowed] = best_allowed
+        if not np.any(np.isfinite(values)):
+            break
+        back_pointers.append(best_previous)
+        previous_configurations, previous_values = configurations, values
+        final_values = values
+    depth = len(back_pointers)
+    if depth == 0:
+        return ReachableSequence(indices=(), total_score=-np.inf, depth=0)
+    index = int(np.argmax(final_values))
+    total = float(final_values[index])
+    indices = [index]
+    for level in range(depth - 1, 0, -1):
+        index = int(back_pointers[level][index])
+        indices.append(index)
+    return ReachableSequence(indices=tuple(reversed(indices)), total_score=total, depth=depth)
+
+
+# ==============================================================================================
+# Helpers shared by the planners
+# ==============================================================================================
+
+
+def make_redundancy_parametrization(robot: Robot) -> RedundancyParametrization:
+    """The default redundancy parametrisation of a registered robot (core/ik.py).
+
+    Planar arms: :class:`PlanarRedundancy` with the robot's link lengths and joint limits (the
+    seeds' (q1, q2) for n = 4, 000 §VI). PA10: :class:`Pa10ArmAngleIK` with the robot's limits and
+    tool length (ψ and 8 branches, ALGORITHMS §7).
+
+    Args:
+        robot: A robot from :func:`~avoidman_ros.core.robots.load_robot`.
+
+    Returns:
+        The parametrisation.
+    """
+    if robot.task_kind is TaskKind.PLANAR_POSITION:
+        return PlanarRedundancy(robot.link_lengths_m, robot.lower_limits_rad, robot.upper_limits_rad)
+    # |P[7] − P[6]| = d7 + tool length (DESIGN.md link-point convention).
+    tool_length_m = float(robot.link_lengths_m[-1] - PA10_DH_D_M[6])
+    return Pa10ArmAngleIK(
+        tool_length_m=tool_length_m,
+        lower_limits_rad=robot.lower_limits_rad,
+        upper_limits_rad=robot.upper_limits_rad,
+    )
+
+
+def build_amsip_evaluator(
+    robot: Robot,
+    obstacles: Sequence[Primitive],
+    firas: FirasPotential,
+    link_radius_m: float | None = None,
+    joint_limit_barrier: JointLimitBarrier | None = None,
+    link_weights: np.ndarray | None = None,
+) -> AmsipEvaluator:
+    """AMSIP evaluator whose potential spaces surround the given obstacles (intermediate links 1..n−1)."""
+    radius = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
+    potential = ObstaclePotential(tuple(obstacles), firas, radius, range(1, robot.nq))
+    return AmsipEvaluator(robot, potential, joint_limit_barrier, link_weights)
+
+
+def _ik_targets(robot: Robot, targets: Sequence[HandTarget], counts: Sequence[int]):
+    """Per-row IK targets for a batch made of ``counts[k]`` rows aimed at ``targets[k]``."""
+    positions = np.repeat(np.array([target.position_m for target in targets], dtype=float), counts, axis=0)
+    if robot.task_kind is TaskKind.PLANAR_POSITION:
+        return positions[:, :2]
+    approaches = np.repeat(np.array([target.approach for target in targets], dtype=float), counts, axis=0)
+    return Pa10Target(positions, approaches)
+
+
+class _EvaluatorCache:
+    """Rebuild the AMSIP evaluator only when the obstacle tuple changes (by element identity)."""
+
+    def __init__(self, factory: Callable[[tuple[Primitive, ...]], AmsipEvaluator]) -> None:
+        self._factory = factory
+        self._obstacles: tuple[Primitive, ...] | None = None
+        self._evaluator: AmsipEvaluator | None = None
+
+    def get(self, obstacles: Sequence[Primitive]) -> AmsipEvaluator:
+        obstacles = tuple(obstacles)
+        same = (
+            self._obstacles is not None
+            and len(obstacles) == len(self._obstacles)
+            and all(a is b for a, b in zip(obstacles, self._obstacles))
+        )
+        if not same:
+            # Holding the tuple keeps its elements alive, so identity comparison stays sound.
+            self._obstacles = obstacles
+            self._evaluator = self._factory(obstacles)
+        return self._evaluator
+
+
+def _evaluate_feasible(
+    evaluator: AmsipEvaluator, configurations: np.ndarray, feasible: np.ndarray, chunk_size: int = 8192
+) -> np.ndarray:
+    """AMSIP of the feasible rows (−inf elsewhere), in chunks to bound the memory."""
+    amsip = np.full(configurations.shape[0], -np.inf)
+    rows = np.flatnonzero(feasible)
+    for start in range(0, rows.size, chunk_size):
+        chunk = rows[start : start + chunk_size]
+        amsip[chunk] = evaluator.compute_batch(configurations[chunk]).amsip
+    return amsip
+
+
+# ==============================================================================================
+# On-line planner: imaginary manipulators (000 §VI, 001 §3)
+# ==============================================================================================
+
+
+class RedundancyPlanner(abc.ABC):
+    """Base of the planners: a robot, its redundancy parametrisation and the AMSIP settings.
+
+    Attributes:
+        robot: The manipulator.
+        parametrization: Redundancy parameters → IK configurations (core/ik.py).
+        firas: FIRAS potential of the potential spaces (core/potential.py).
+        link_radius_m: Link capsule radius for the clearances, m.
+        joint_limit_barrier: Optional barrier added to U.
+        link_weights: Optional AMSI weights a_i, (n−1,).
+        speed_margin: Fraction of the joint speed limits the reachability test allows (≤ 1 keeps
+            headroom for the tracking feedback).
+    """
+
+    robot: Robot
+    parametrization: RedundancyParametrization
+    firas: FirasPotential
+    link_radius_m: float
+    joint_limit_barrier: JointLimitBarrier | None
+    link_weights: np.ndarray | None
+    speed_margin: float
+
+    def __init__(
+        self,
+        robot: Robot,
+        parametrization: RedundancyParametrization | None,
+        firas: FirasPotential,
+        link_radius_m: float | None,
+        joint_limit_barrier: JointLimitBarrier | None,
+        link_weights: np.ndarray | None,
+        speed_margin: float,
+    ) -> None:
+        self.robot = robot
+        self.parametrization = make_redundancy_parametrization(robot) if parametrization is None else parametrization
+        if self.parametrization.nq != robot.nq:
+            raise ValueError(f"parametrization has {self.parametrization.nq} joints, robot {robot.name} has {robot.nq}")
+        self.firas = firas
+        self.link_radius_m = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
+        self.joint_limit_barrier = joint_limit_barrier
+        self.link_weights = link_weights
+        if not speed_margin > 0.0:
+            raise ValueError(f"speed_margin must be > 0, got {speed_margin}")
+        self.speed_margin = float(speed_margin)
+        self._evaluators = _EvaluatorCache(self._build_evaluator)
+
+    def _build_evaluator(self, obstacles: tuple[Primitive, ...]) -> AmsipEvaluator:
+        return build_amsip_evaluator(
+            self.robot, obstacles, self.firas, self.link_radius_m, self.joint_limit_barrier, self.link_weights
+        )
+
+    def compute_evaluator(self, obstacles: Sequence[Primitive]) -> AmsipEvaluator:
+        """AMSIP evaluator for the obstacles (cached while the same primitives are passed)."""
+        return self._evaluators.get(obstacles)
+
+    def compute_max_joint_steps(self, interval_s: float | np.ndarray) -> np.ndarray:
+        """Largest joint moves over interval(s), :math:`\\text{margin}\\cdot v_{max,j}\\,\\Delta t`, rad."""
+        interval = np.asarray(interval_s, dtype=float)
+        return self.speed_margin * interval[..., None] * self.robot.velocity_limits_rad_s
+
+    def compute_candidates(
+        self,
+        targets: Sequence[HandTarget],
+        parameters: np.ndarray,
+        branches: np.ndarray,
+        counts: Sequence[int],
+        q_reference: np.ndarray,
+        evaluator: AmsipEvaluator,
+    ) -> tuple[IKSolution, np.ndarray]:
+        """IK and AMSIP of a batch made of ``counts[k]`` rows aimed at ``targets[k]``.
+
+        Args:
+            targets: Hand targets.
+            parameters: ``(B, d)`` parameters, B = sum(counts).
+            branches: ``(B,)`` branches.
+            counts: Rows per target.
+            q_reference: ``(n,)`` IK reference (wrapping anchor), rad.
+            evaluator: The AMSIP evaluator.
+
+        Returns:
+            Tuple ``(ik_solution, amsip (B,))`` with −inf where the IK is infeasible.
+        """
+        ik_targets = _ik_targets(self.robot, targets, counts)
+        solution = self.parametrization.compute_configurations(ik_targets, parameters, branches, q_reference)
+        return solution, _evaluate_feasible(evaluator, solution.configurations, solution.feasible)
+
+
+class ImaginaryManipulatorPlanner(RedundancyPlanner):
+    """1-step GA per future time + reachability DP (000 §II, §VI; 001 §3; ALGORITHMS §4).
+
+    Every control period, for each future index i = 1..p with a visible target, the population i
+    advances ``generations_per_period`` generations with fitness = AMSIP (000 eq.22) of the
+    closed-form IK configuration of each individual, IK anchored at the current configuration.
+    Obstacles are only those the camera has seen. IK-infeasible individuals score 0 (the black
+    region of 002 Fig. 17) and are never peaks. The actual arm's own parameters are injected
+    (into population 1, or into every population with ``inject_current_into_all``), so the GA
+    always evaluates where the arm is and breeds around it. With them come
+    ``local_sample_count`` Gaussian neighbours of the arm's parameters (standard deviation
+    ``local_sample_scale``): reachable stepping stones, so the sequence can climb towards a
+    peak even when every peak is farther than the joints can move in :math:`\\hat t`.
+
+    Then the DP of :func:`compute_reachable_sequence` picks, from the root (the current q at t),
+    the collision-free sequence reachable within the joint speed limits over :math:`\\hat t` with
+    the best total AMSIP among those reaching the deepest i; an invisible target ends the sequence.
+
+    DP nodes (``sequence_nodes``): ``"peaks"`` uses the niche winners only (the literal reading of
+    000 Fig. 2) plus the evaluated current-arm individuals; ``"population"`` (default) uses every
+    feasible individual evaluated this period (the peaks are among them). With
+    :math:`v_{max}\\hat t` small compared with the distance between peaks (PA10, t̂ = 0.6 s), the
+    peaks alone are often all out of reach, and the sequence would only ever hold the current
+    parameters; the individuals bred around the arm are reachable stepping stones uphill.
+
+    Attributes:
+        preview_count: p.
+        preview_time_s: :math:`\\hat t` in s.
+        generations_per_period: GA generations per call of :meth:`compute_plan`.
+        settings: GA settings shared by the p populations.
+        populations: The p GAs (index i−1 for :math:`t_i^*`).
+        sequence_nodes: ``"population"`` or ``"peaks"``, see above.
+        inject_current_into_all: Inject the current parameters into every population, not only 1.
+        local_sample_count: Neighbours of the current parameters injected with them.
+        local_sample_scale: Standard deviation of those neighbours, parameter units.
+        rng: The planner's random generator (shared by the populations).
+    """
+
+    preview_count: int
+    preview_time_s: float
+    generations_per_period: int
+    settings: GeneticAlgorithmSettings
+    populations: list[OneStepGeneticAlgorithm]
+    sequence_nodes: str
+    inject_current_into_all: bool
+    local_sample_count: int
+    local_sample_scale: float
+    rng: np.random.Generator
+
+    def __init__(
+        self,
+        robot: Robot,
+        parametrization: RedundancyParametrization | None = None,
+        firas: FirasPotential | None = None,
+        link_radius_m: float | None = None,
+        joint_limit_barrier: JointLimitBarrier | None = None,
+        settings: GeneticAlgorithmSettings | None = None,
+        preview_count: int = 3,
+        preview_time_s: float = 1.0,
+        seed: int = 0,
+        generations_per_period: int = 1,
+        link_weights: np.ndarray | None = None,
+        speed_margin: float = 1.0,
+        periodic_parameters: bool = True,
+        sequence_nodes: str = "population",
+        inject_current_into_all: bool = True,
+        local_sample_count: int = 4,
+        local_sample_scale: float | None = None,
+    ) -> None:
+        """Build the planner.
+
+        Args:
+            robot: The manipulator.
+            parametrization: IK parametrisation; default :func:`make_redundancy_parametrization`.
+            firas: FIRAS potential; default ``FirasPotential(1e-4, 0.05)``.
+            link_radius_m: Capsule radius, default the robot's.
+            joint_limit_barrier: Optional barrier added to U.
+            settings: GA settings; default :class:`GeneticAlgorithmSettings()`.
+            preview_count: p ≥ 1.
+            preview_time_s: :math:`\\hat t` > 0, s.
+            seed: Seed of the planner's random generator (all p populations share it).
+            generations_per_period: Generations per :meth:`compute_plan` call (1 = the seeds').
+            link_weights: Optional AMSI weights.
+            speed_margin: Fraction of the speed limits used by the reachability test.
+            periodic_parameters: The parameters are angles that wrap (true of both
+                parametrisations in core/ik.py).
+            sequence_nodes: ``"population"`` or ``"peaks"``, see the class docstring.
+            inject_current_into_all: See the class attributes.
+            local_sample_count: Neighbours of the current parameters injected with them (≥ 0).
+            local_sample_scale: Their standard deviation in parameter units; default half the
+                smallest joint move allowed in :math:`\\hat t` (min v_max · t̂ · margin / 2).
+        """
+        super().__init__(
+            robot,
+            parametrization,
+            FirasPotential(1e-4, 0.05) if firas is None else firas,
+            link_radius_m,
+            joint_limit_barrier,
+            link_weights,
+            speed_margin,
+        )
+        if preview_count < 1:
+            raise ValueError(f"preview_count must be >= 1, got {preview_count}")
+        if not preview_time_s > 0.0:
+            raise ValueError(f"preview_time_s must be > 0, got {preview_time_s}")
+        if generations_per_period < 1:
+            raise ValueError(f"generations_per_period must be >= 1, got {generations_per_period}")
+        if sequence_nodes not in ("population", "peaks"):
+            raise ValueError(f"sequence_nodes must be 'population' or 'peaks', got {sequence_nodes!r}")
+        self.preview_count = int(preview_count)
+        self.preview_time_s = float(preview_time_s)
+        self.generations_per_period = int(generations_per_period)
+        self.settings = GeneticAlgorithmSettings() if settings is None else settings
+        self.sequence_nodes = sequence_nodes
+        self.inject_current_into_all = bool(inject_current_into_all)
+        if local_sample_count < 0 or local_sample_count + 1 > self.settings.population_size - self.settings.elite_count:
+            raise ValueError(
+                f"local_sample_count must be in 0..population_size - elite_count - 1, got {local_sample_count}"
+            )
+        self.local_sample_count = int(local_sample_count)
+        if local_sample_scale is None:
+            local_sample_scale = 0.5 * float(np.min(self.compute_max_joint_steps(self.preview_time_s)))
+        if not local_sample_scale >= 0.0:
+            raise ValueError(f"local_sample_scale must be >= 0, got {local_sample_scale}")
+        self.local_sample_scale = float(local_sample_scale)
+        self.rng = np.random.default_rng(seed)
+        self.populations = [
+            OneStepGeneticAlgorithm.from_settings(
+                self.parametrization.parameter_lower,
+                self.parametrization.parameter_upper,
+                self.parametrization.branch_count,
+                self.settings,
+                periodic_parameters,
+                self.rng,
+            )
+            for _ in range(self.preview_count)
+        ]
+
+    def compute_future_times(self, time_s: float) -> np.ndarray:
+        """:math:`t_i^* = t + i\\hat t`, i = 1..p, (p,) s."""
+        return time_s + self.preview_time_s * np.arange(1, self.preview_count + 1)
+
+    def compute_plan(
+        self,
+        time_s: float,
+        q_current: np.ndarray,
+        future_targets: Sequence[HandTarget | None],
+        seen_obstacles: Sequence[Primitive],
+    ) -> PlannerOutput:
+        """One control period of the planner.
+
+        Args:
+            time_s: Current time t, s.
+            q_current: ``(n,)`` measured joint angles, rad.
+            future_targets: p targets :math:`r_d(t_i^*)`, None where outside the camera window.
+            seen_obstacles: Every primitive seen so far (what the camera has not seen is unused).
+
+        Returns:
+            The :class:`PlannerOutput`.
+        """
+        n = self.robot.nq
+        q_current = np.asarray(q_current, dtype=float).reshape(n)
+        if len(future_targets) != self.preview_count:
+            raise ValueError(f"expected {self.preview_count} future targets, got {len(future_targets)}")
+        evaluator = self.compute_evaluator(seen_obstacles)
+        visible = [i for i, target in enumerate(future_targets) if target is not None]
+        targets = [future_targets[i] for i in visible]
+        peaks: list[list[Peak]] = [[] for _ in range(self.preview_count)]
+
+        # The arm's own parameters (first row) and neighbours, evaluated in the first generation.
+        injected: dict[int, np.ndarray] = {}
+        if visible:
+            current_parameters, current_branch = self.parametrization.compute_parameters(q_current[None])
+            for i in visible if self.inject_current_into_all else [i for i in visible if i == 0]:
+                shape = (self.local_sample_count, current_parameters.shape[1])
+                noise = self.rng.normal(0.0, self.local_sample_scale, shape)
+                parameters = np.concatenate([current_parameters, current_parameters + noise], axis=0)
+                injected[i] = self.populations[i].inject(parameters, np.repeat(current_branch, parameters.shape[0]))
+
+        size = self.settings.population_size
+        counts = [size] * len(visible)
+        node_configurations: dict[int, list[np.ndarray]] = {i: [] for i in visible}
+        node_scores: dict[int, list[np.ndarray]] = {i: [] for i in visible}
+        for generation in range(self.generations_per_period if visible else 0):
+            parameters = np.concatenate([self.populations[i].parameters for i in visible], axis=0)
+            branches = np.concatenate([self.populations[i].branches for i in visible])
+            # One batched IK + AMSIP call for all visible populations (performance, DESIGN.md).
+            solution, amsip = self.compute_candidates(targets, parameters, branches, counts, q_current, evaluator)
+            fitness = np.where(solution.feasible, amsip, 0.0)
+            for k, i in enumerate(visible):
+                rows = slice(k * size, (k + 1) * size)
+                feasible = solution.feasible[rows]
+                configurations = solution.configurations[rows]
+                peaks[i] = self.populations[i].advance(fitness[rows], feasible, configurations, amsip[rows])
+                if self.sequence_nodes == "population":
+                    keep = np.flatnonzero(feasible)
+                elif generation == 0 and i in injected:
+                    keep = injected[i][feasible[injected[i]]]
+                else:
+                    keep = np.zeros(0, dtype=int)
+                node_configurations[i].append(configurations[keep])
+                node_scores[i].append(amsip[rows][keep])
+
+        # Reachability over the consecutive visible prefix (an invisible target ends the sequence).
+        depth_visible = 0
+        while depth_visible < self.preview_count and future_targets[depth_visible] is not None:
+            depth_visible += 1
+        level_configurations, level_scores = [], []
+        for i in range(depth_visible):
+            configurations = node_configurations[i]
+            scores = node_scores[i]
+            if self.sequence_nodes == "peaks":
+                configurations = configurations + [np.array([peak.configuration for peak in peaks[i]]).reshape(-1, n)]
+                scores = scores + [np.array([peak.amsip for peak in peaks[i]], dtype=float)]
+            level_configurations.append(np.concatenate(configurations, axis=0))
+            level_scores.append(np.concatenate(scores))
+        sequence = compute_reachable_sequence(
+            q_current, level_configurations, level_scores, self.compute_max_joint_steps(self.preview_time_s)
+        )
+
+        output_configurations = np.empty((self.preview_count, n))
+        output_amsip = np.full(self.preview_count, -np.inf)
+        valid = np.zeros(self.preview_count, dtype=bool)
+        held = q_current
+        for i in range(self.preview_count):
+            if i < sequence.depth:
+                node = sequence.indices[i]
+                held = level_configurations[i][node]
+                output_amsip[i] = level_scores[i][node]
+                valid[i] = True
+            output_configurations[i] = held
+        return PlannerOutput(
+            time_s=float(time_s),
+            future_times_s=self.compute_future_times(time_s),
+            configurations=output_configurations,
+            amsip=output_amsip,
+            valid=valid,
+            peaks=peaks,
+        )
+
+
+# ==============================================================================================
+# Off-line planner: p = ∞ (000 §VI–VII-B)
+# ==============================================================================================
+
+
+ObstacleSchedule = Sequence[Primitive] | Sequence[Sequence[Primitive]] | Callable[[float], Sequence[Primitive]]
+
+
+class PathPlanner(RedundancyPlanner):
+    """Offline global baseline (p = ∞, 000 §VI–VII-B): whole trajectory and world known.
+
+    At every sample time the candidates are a dense set over the redundancy parameters and all
+    branches (a grid for d ≤ 2, e.g. 90 × 90 × 2 for the planar 4-link, 360 × 8 for the PA10;
+    seeded uniform samples for d > 2), mapped through the closed-form IK (anchored at the initial
+    configuration) and scored by AMSIP. IK-infeasible and colliding (S < 0) candidates are
+    dropped; only if more than ``max_candidates`` remain, the best candidate per parameter cell of
+    ``suppression_cell_rad`` in joint space (spatial non-max suppression) is kept, then the best
+    by AMSIP. Cells in joint space, not parameter space, because reachability is judged on every
+    joint and the IK-derived joints can move much more than the parameters. Such
+    thinning costs reachability: the grid spacing must stay well below the joint step
+    :math:`v_{max}\\Delta t` (in every joint, including those the IK derives). Dynamic
+    programming then finds, from the initial configuration, the sequence that reaches the latest
+    sample with every joint within its speed limit over each interval and the highest total AMSIP.
+
+    Limitation: candidates are anchored at ``q_initial`` (IK wrapping, core/ik.py), so a joint
+    cannot plan to move more than about π away from its initial value.
+
+    Attributes:
+        sample_interval_s: Default spacing of :meth:`compute_sample_times`, s.
+        grid_counts: Grid points per parameter (d ≤ 2).
+        random_sample_count: Number of uniform samples for d > 2.
+        suppression_cell_rad: Joint-space cell size of the non-max suppression, rad (0: off).
+        max_candidates: Cap on the candidates per sample time.
+        seed: Seed of the random samples (d > 2).
+    """
+
+    sample_interval_s: float
+    grid_counts: tuple[int, ...]
+    random_sample_count: int
+    suppression_cell_rad: float
+    max_candidates: int
+    seed: int
+
+    def __init__(
+        self,
+        robot: Robot,
+        parametrization: RedundancyParametrization | None = None,
+        firas: FirasPotential | None = None,
+        link_radius_m: float | None = None,
+        joint_limit_barrier: JointLimitBarrier | None = None,
+        sample_interval_s: float = 0.5,
+        grid_counts: Sequence[int] | int | None = None,
+        random_sample_count: int = 20000,
+        suppression_cell_rad: float | None = None,
+        max_candidates: int = 20000,
+        link_weights: np.ndarray | None = None,
+        speed_margin: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        """Build the offline planner.
+
+        Args:
+            robot: The manipulator.
+            parametrization: IK parametrisation; default :func:`make_redundancy_parametrization`.
+            firas: FIRAS potential; default ``FirasPotential(1e-4, 0.05)``.
+            link_radius_m: Capsule radius, default the robot's.
+            joint_limit_barrier: Optional barrier added to U.
+            sample_interval_s: Spacing of :meth:`compute_sample_times`, s.
+            grid_counts: Grid points per parameter; default 90 per parameter for d = 2 and 360
+                for d = 1.
+            random_sample_count: Candidates per sample time when d > 2.
+            suppression_cell_rad: NMS cell size in joint space, rad; default a third of the
+                smallest joint step over one sample interval (so merged candidates are close).
+            max_candidates: Cap on the candidates per sample time (memory and DP time); the
+                default keeps every candidate of the default grids.
+            link_weights: Optional AMSI weights.
+            speed_margin: Fraction of the speed limits used by the reachability test.
+            seed: Seed of the random candidates (d > 2).
+        """
+        super().__init__(
+            robot,
+            parametrization,
+            FirasPotential(1e-4, 0.05) if firas is None else firas,
+            link_radius_m,
+            joint_limit_barrier,
+            link_weights,
+            speed_margin,
+        )
+        if not sample_interval_s > 0.0:
+            raise ValueError(f"sample_interval_s must be > 0, got {sample_interval_s}")
+        if max_candidates < 1:
+            raise ValueError(f"max_candidates must be >= 1, got {max_candidates}")
+        d = self.parametrization.parameter_dimension
+        self.sample_interval_s = float(sample_interval_s)
+        if grid_counts is None:
+            grid_counts = 360 if d == 1 else 90
+        counts = np.broadcast_to(np.asarray(grid_counts, dtype=int), (d,))
+        if np.any(counts < 1):
+            raise ValueError(f"grid_counts must be >= 1, got {counts.tolist()}")
+        self.grid_counts = tuple(int(c) for c in counts)
+        self.random_sample_count = int(random_sample_count)
+        if suppression_cell_rad is None:
+            suppression_cell_rad = float(np.min(self.compute_max_joint_steps(self.sample_interval_s))) / 3.0
+        if not suppression_cell_rad >= 0.0:
+            raise ValueError(f"suppression_cell_rad must be >= 0, got {suppression_cell_rad}")
+        self.suppression_cell_rad = float(suppression_cell_rad)
+        self.max_candidates = int(max_candidates)
+        self.seed = int(seed)
+        self._candidate_parameters, self._candidate_branches = self._build_candidate_parameters()
+
+    def _build_candidate_parameters(self) -> tuple[np.ndarray, np.ndarray]:
+        """Parameter × branch candidates, the same at every sample time."""
+        lower, upper = self.parametrization.parameter_lower, self.parametrization.parameter_upper
+        d = lower.size
+        if d <= 2:
+            # Angles wrap: the upper bound is the lower one, so leave it out. The half-step offset
+            # keeps the grid off q_j = 0 and ±π, where links align and the avoidance matrices
+            # lose rank: AMSI is discontinuous there (an ellipse area becomes a segment length,
+            # core/avoidance.py), a measure-zero set whose spurious values must not win.
+            axes = [
+                lower[k] + (np.arange(self.grid_counts[k]) + 0.5) * (upper[k] - lower[k]) / self.grid_counts[k]
+                for k in range(d)
+            ]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+        else:
+            grid = np.random.default_rng(self.seed).uniform(lower, upper, size=(self.random_sample_count, d))
+        branch_count = self.parametrization.branch_count
+        parameters = np.tile(grid, (branch_count, 1))
+        branches = np.repeat(np.arange(branch_count), grid.shape[0])
+        return parameters, branches
+
+    def compute_sample_times(self, start_s: float, end_s: float) -> np.ndarray:
+        """Sample times from ``start_s`` to ``end_s`` every :attr:`sample_interval_s` (end included), s."""
+        count = int(np.floor((end_s - start_s) / self.sample_interval_s + 1e-9))
+        times = start_s + self.sample_interval_s * np.arange(count + 1)
+        if end_s - times[-1] > 1e-9:
+            times = np.append(times, end_s)
+        return times
+
+    def _suppress(self, configurations: np.ndarray, amsip: np.ndarray) -> np.ndarray:
+        """Indices kept: all if few enough, else best per joint-space cell, then the best by AMSIP."""
+        if amsip.size <= self.max_candidates:
+            return np.arange(amsip.size)
+        order = np.argsort(-amsip, kind="stable")
+        if self.suppression_cell_rad > 0.0:
+            cells = np.floor(configurations[order] / self.suppression_cell_rad).astype(np.int64)
+            _, first = np.unique(cells, axis=0, return_index=True)
+            order = order[np.sort(first)]  # still sorted by AMSIP descending
+        return order[: self.max_candidates]
+
+    def _obstacles_at(self, obstacles: ObstacleSchedule, times: np.ndarray) -> list[tuple[Primitive, ...]]:
+        if callable(obstacles):
+            return [tuple(obstacles(float(t))) for t in times]
+        obstacles = list(obstacles)
+        if len(obstacles) == len(times) and len(obstacles) > 0 and all(
+            not isinstance(item, Primitive) for item in obstacles
+        ):
+            return [tuple(item) for item in obstacles]
+        static = tuple(obstacles)
+        return [static] * len(times)
+
+    def compute_path(
+        self,
+        trajectory_times: np.ndarray,
+        targets: Sequence[HandTarget],
+        obstacles: ObstacleSchedule,
+        q_initial: np.ndarray,
+    ) -> PlannedPath:
+        """Plan the whole path offline.
+
+        Args:
+            trajectory_times: ``(T,)`` increasing sample times in s (e.g. from
+                :meth:`compute_sample_times`); ``q_initial`` is the configuration at the first.
+            targets: T hand targets :math:`r_d` at those times.
+            obstacles: Static primitives, or one tuple per sample time, or a callable
+                ``time_s -> primitives`` (e.g. ``World.compute_obstacles``): all known in advance.
+            q_initial: ``(n,)`` initial configuration, rad.
+
+        Returns:
+            The :class:`PlannedPath`; its valid prefix ends early only if no reachable
+            collision-free candidate sequence goes further.
+        """
+        times = np.asarray(trajectory_times, dtype=float).reshape(-1)
+        if len(targets) != times.size:
+            raise ValueError(f"got {times.size} times and {len(targets)} targets")
+        if times.size > 1 and not np.all(np.diff(times) > 0.0):
+            raise ValueError("trajectory_times must be increasing")
+        n = self.robot.nq
+        q_initial = np.asarray(q_initial, dtype=float).reshape(n)
+        obstacle_sets = self._obstacles_at(obstacles, times)
+
+        level_configurations, level_scores = [], []
+        for k in range(1, times.size):
+            evaluator = self.compute_evaluator(obstacle_sets[k])
+            grid_count = self._candidate_parameters.shape[0]
+            solution, amsip = self.compute_candidates(
+                [targets[k]], self._candidate_parameters, self._candidate_branches, [grid_count], q_initial, evaluator
+            )
+            keep = np.flatnonzero(solution.feasible & (amsip >= 0.0))
+            chosen = keep[self._suppress(solution.configurations[keep], amsip[keep])]
+            level_configurations.append(solution.configurations[chosen])
+            level_scores.append(amsip[chosen])
+
+        sequence = compute_reachable_sequence(
+            q_initial, level_configurations, level_scores, self.compute_max_joint_steps(np.diff(times))
+        )
+        initial_amsip = float(self.compute_evaluator(obstacle_sets[0]).compute_batch(q_initial[None]).amsip[0])
+        configurations = np.empty((times.size, n))
+        amsip = np.full(times.size, -np.inf)
+        valid = np.zeros(times.size, dtype=bool)
+        configurations[0], amsip[0], valid[0] = q_initial, initial_amsip, True
+        held = q_initial
+        for k in range(1, times.size):
+            if k - 1 < sequence.depth:
+                node = sequence.indices[k - 1]
+                held = level_configurations[k - 1][node]
+                amsip[k] = level_scores[k - 1][node]
+                valid[k] = True
+            configurations[k] = held
+        return PlannedPath(times_s=times, configurations=configurations, amsip=amsip, valid=valid)
+
+
+__all__ = [
+    "FitnessFunction",
+    "GeneticAlgorithmSettings",
+    "ImaginaryManipulatorPlanner",
+    "OneStepGeneticAlgorithm",
+    "PathPlanner",
+    "Peak",
+    "PlannedPath",
+    "PlannerOutput",
+    "ReachableSequence",
+    "RedundancyPlanner",
+    "build_amsip_evaluator",
+    "compute_reachable_sequence",
+    "make_redundancy_parametrization",
+]

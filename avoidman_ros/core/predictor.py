@@ -1,0 +1,197 @@
+"""Configuration prediction from the sampled joint history (001 eq.9–13, 002 eq.11–14).
+
+The predictive controllers compare the imaginary manipulators' future configurations
+:math:`q_d(t_i^*)` with where the *actual* arm will be at :math:`t_i^* = t + \\tau_i`, not with
+where it is now. The seeds predict that by a truncated Taylor expansion whose derivatives are
+backward differences over the sample time h:
+
+.. math::
+
+    \\hat q(t + \\tau) = q(t) + \\tau \\dot q(t) + \\tfrac12 \\tau^2 \\ddot q(t), \\qquad
+    \\dot q \\approx \\frac{q(t) - q(t-h)}{h}, \\quad
+    \\ddot q \\approx \\frac{q(t) - 2 q(t-h) + q(t-2h)}{h^2},
+
+so with :math:`a = \\tau / h` the prediction is a fixed linear combination of the last samples
+(002 eq.14):
+
+.. math::
+
+    \\hat q = (1 + a + \\tfrac{a^2}{2})\\, q(t) - (a + a^2)\\, q(t-h) + \\tfrac{a^2}{2}\\, q(t-2h).
+
+The first order drops the :math:`\\ddot q` term (001 eq.11–13):
+:math:`\\hat q = (1 + a)\\, q(t) - a\\, q(t-h)`.
+
+Accuracy. Both are exact on linear motion. Because the velocity is the *backward* difference
+(:math:`\\dot q(t) - \\tfrac h2 \\ddot q + O(h^2)`), the second order is not exact on quadratic
+motion: its error there is :math:`q(t+\\tau) - \\hat q = \\tfrac12 \\tau h \\ddot q`, against
+:math:`\\tfrac12 (\\tau^2 + \\tau h) \\ddot q` for the first order. That is the seeds' eq.14 and is
+kept as published.
+
+Difference baseline (a documented, configurable addition). The seeds difference over the
+Runge–Kutta step h = 0.03 s (001 §5) while predicting up to 3·t̂ = 1.8 s ahead, so a = 60 and the
+coefficients of eq.14 reach ±a² ≈ 3600. In a sampled closed loop the history is the controller's
+own output one or two steps earlier, and that gain makes the loop unstable (see
+:func:`compute_loop_spectral_radius`): with the 002 §VI numbers the second-order loop diverges for
+any useful gain. ``difference_steps = m`` takes the differences over δ = m·h instead
+(q(t), q(t−δ), q(t−2δ), a = τ/δ); m = 1 is the seeds' formula and the default.
+
+Short history (start of an episode): with fewer than 2m past samples the second-order predictor
+falls back to the first order, and with fewer than m both fall back to :math:`\\hat q = q(t)`
+(order 0). Inventing the missing samples (e.g. repeating q(t)) would be the same as assuming the
+arm was at rest, which is what order 0 says explicitly.
+
+Known limit (001/002): for large a the polynomial extrapolation overshoots — the coefficients
+grow like a² and amplify any noise or curvature in the history. Callers report it (predictions are
+part of ``ControllerOutput``); it is not hidden here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Orders the seeds use: 1 (001) and 2 (002).
+PREDICTOR_ORDERS = (1, 2)
+
+
+class ConfigurationPredictor:
+    """Predicts :math:`\\hat q(t + \\tau_i)` for a batch of horizons from q(t), q(t−δ), q(t−2δ).
+
+    Attributes:
+        order: Taylor order, 1 (001 eq.11) or 2 (002 eq.11).
+        step_s: Sample time h of the history, s (> 0).
+        difference_steps: m, the differences are taken over δ = m·h (1 = the seeds).
+    """
+
+    def __init__(self, order: int, step_s: float, difference_steps: int = 1) -> None:
+        """Build the predictor.
+
+        Args:
+            order: 1 or 2.
+            step_s: Sample time h of the history in s; the seeds use h = 0.03 s, the same as the
+                Runge–Kutta step (001 §5).
+            difference_steps: m ≥ 1, history samples per difference (see the module docstring).
+
+        Raises:
+            ValueError: Unknown order, non-positive step or baseline, naming the parameter.
+        """
+        if order not in PREDICTOR_ORDERS:
+            raise ValueError(f"predictor order must be one of {PREDICTOR_ORDERS}, got {order!r}")
+        if not float(step_s) > 0.0:
+            raise ValueError(f"predictor step_s must be > 0, got {step_s}")
+        if int(difference_steps) != difference_steps or difference_steps < 1:
+            raise ValueError(f"predictor difference_steps must be an integer >= 1, got {difference_steps!r}")
+        self.order: int = int(order)
+        self.step_s: float = float(step_s)
+        self.difference_steps: int = int(difference_steps)
+
+    @property
+    def difference_s(self) -> float:
+        """δ = m·h, s."""
+        return self.difference_steps * self.step_s
+
+    @property
+    def required_history_length(self) -> int:
+        """Past samples needed for the full order: order·m."""
+        return self.order * self.difference_steps
+
+    def compute_effective_order(self, history_length: int) -> int:
+        """Order used with ``history_length`` past samples: min(order, history_length // m)."""
+        return min(self.order, max(int(history_length), 0) // self.difference_steps)
+
+    def compute_coefficients(self, horizons_s: np.ndarray, history_length: int | None = None) -> np.ndarray:
+        """Weights of q(t), q(t−δ), q(t−2δ) in the prediction, for every horizon.
+
+        Args:
+            horizons_s: Horizons τ_i in s, shape (p,).
+            history_length: Number of available past samples; None means enough for ``order``.
+
+        Returns:
+            Shape (p, 3); each row sums to 1 (a constant history is predicted to stay put).
+        """
+        a = np.asarray(horizons_s, dtype=float).reshape(-1) / self.difference_s
+        order = self.order if history_length is None else self.compute_effective_order(history_length)
+        coefficients = np.zeros((a.size, 3))
+        if order == 0:
+            coefficients[:, 0] = 1.0
+        elif order == 1:
+            # 001 eq.13: q + tau (q(t) - q(t-h)) / h.
+            coefficients[:, 0] = 1.0 + a
+            coefficients[:, 1] = -a
+        else:
+            # 002 eq.14.
+            half_a_squared = 0.5 * a * a
+            coefficients[:, 0] = 1.0 + a + half_a_squared
+            coefficients[:, 1] = -(a + 2.0 * half_a_squared)
+            coefficients[:, 2] = half_a_squared
+        return coefficients
+
+    def compute_predictions(self, q: np.ndarray, q_history: np.ndarray, horizons_s: np.ndarray) -> np.ndarray:
+        """Predicted configurations :math:`\\hat q(t + \\tau_i)`.
+
+        Args:
+            q: Current joint angles q(t) in rad, shape (n,).
+            q_history: Previous samples, most recent first: q(t−h), q(t−2h), ..., shape (k, n);
+                may be short at the start (see the module docstring). Extra rows are ignored.
+            horizons_s: Horizons τ_i in s, shape (p,).
+
+        Returns:
+            Shape (p, n), rad.
+        """
+        q = np.asarray(q, dtype=float)
+        history = np.asarray(q_history, dtype=float)
+        order = self.compute_effective_order(history.shape[0] if history.size else 0)
+        a = np.asarray(horizons_s, dtype=float).reshape(-1) / self.difference_s
+        if order == 0:
+            return np.broadcast_to(q, (a.size, q.shape[0])).copy()
+        m = self.difference_steps
+        # Same polynomial as compute_coefficients, written with the backward differences
+        # δ q̇ = q(t) − q(t−δ) and δ² q̈ = q(t) − 2q(t−δ) + q(t−2δ): fewer operations, and no
+        # cancellation between the large (∝ a²) coefficients of eq.14.
+        first_difference = q - history[m - 1]
+        predictions = q + np.multiply.outer(a, first_difference)
+        if order == 2:
+            second_difference = first_difference - (history[m - 1] - history[2 * m - 1])
+            predictions += np.multiply.outer(0.5 * a * a, second_difference)
+        return predictions
+
+
+def compute_loop_spectral_radius(
+    predictor: ConfigurationPredictor,
+    horizons_s: np.ndarray,
+    weights: np.ndarray,
+    redundancy_gain: float,
+    null_space_gain: float = 1.0,
+) -> float:
+    """Spectral radius of the sampled predictive loop along one null-space direction.
+
+    Model: the redundancy coordinate x moves by :math:`x_{k+1} = x_k + h\\,\\mu\\, l_k` (ideal
+    actuator, zero-order hold, μ the gain of N along that direction, ≤ 1) under
+    :math:`l_k = K_v \\sum_i k_i (x_d - \\hat x_i)` (001 eq.9 / 002 eq.8) with the predictor's
+    :math:`\\hat x_i = \\sum_j c_{ij}\\, x_{k - j m}`. That is the linear recursion
+    :math:`x_{k+1} = x_k - g \\sum_j \\bar c_j x_{k-jm} + g x_d`, :math:`g = h \\mu K_v`,
+    :math:`\\bar c_j = \\sum_i k_i c_{ij}`; the loop is stable iff every root of its characteristic
+    polynomial lies inside the unit circle.
+
+    For the first order with m = 1 this reduces (Jury's test) to
+    :math:`\\mu K_v (\\sum_i k_i \\tau_i + h/2) < 1`.
+
+    Args:
+        predictor: The predictor (order, h, m).
+        horizons_s: τ_i, shape (p,), s.
+        weights: k_i, shape (p,).
+        redundancy_gain: K_v, 1/s.
+        null_space_gain: μ in (0, 1].
+
+    Returns:
+        The largest root magnitude (< 1: stable).
+    """
+    coefficients = np.asarray(weights, dtype=float) @ predictor.compute_coefficients(horizons_s)  # (3,)
+    m = predictor.difference_steps
+    gain = predictor.step_s * null_space_gain * redundancy_gain
+    # z^{L} - z^{L-1} + g sum_j c_j z^{L-1-jm}, L = order·m + 1.
+    degree = predictor.order * m + 1
+    polynomial = np.zeros(degree + 1)
+    polynomial[0], polynomial[1] = 1.0, -1.0
+    for j in range(predictor.order + 1):
+        polynomial[1 + j * m] += gain * coefficients[j]
+    return float(np.abs(np.roots(polynomial)).max())

@@ -1,0 +1,288 @@
+"""Kinematic simulator of the manipulator: RK4 over the control step, limits, collisions.
+
+The seeds integrate the joint angles with a Runge–Kutta method at h = 0.03 s (001 §5). Two
+actuator models:
+
+* **ideal** (``actuator_time_constant_s = 0``): the joint velocity is the command, held constant
+  over the step (zero-order hold), :math:`\\dot q = u`. RK4 of a constant field is exact:
+  :math:`q(t + h) = q(t) + h u`.
+* **first-order lag** (τ > 0): :math:`\\dot v = (u - v)/\\tau,\\ \\dot q = v`, RK4 on the joint state
+  [q, v]. The arm then does not follow the command instantly — the "manipulator has dynamics"
+  effect that 002 says its prediction (eq.14) does not model. Closed form for a constant u from
+  v(0) = 0: :math:`v = u(1 - e^{-t/\\tau})`, :math:`q = q_0 + u(t - \\tau(1 - e^{-t/\\tau}))`.
+
+RK4 error. One RK4 step multiplies the lag's transient by the 4th-order Taylor polynomial of
+:math:`e^{-h/\\tau}`, a relative error of about :math:`(h/\\tau)^5/120` per step: for h = 0.03 s,
+τ = 0.2 s that is 6e-7 per step and about 1.5e-6·|u| at worst over a second. ``substeps`` splits
+each control step into that many RK4 steps (the command stays held): 10 substeps bring the same
+case below 1e-9. The step count is raised automatically to at least h/τ so that RK4 stays well
+inside its stability region (h/τ < 2.78) for fast actuators.
+
+Limits (enforced, and counted so that results can report them):
+
+* commands are clipped to ±``robot.velocity_limits_rad_s`` (``speed_limit_hits`` counts the
+  joint-steps whose command exceeded the limit by more than a relative 1e-12, so a controller
+  that scales exactly to the limit is not counted for rounding);
+* positions are clipped to the joint limits after the step (``joint_limit_hits`` counts the
+  clipped joint-steps) and the actuator velocity of a clipped joint is zeroed if it points into
+  the limit.
+
+Collisions. After every step, each intermediate link 1..n−1 (a capsule of ``link_radius_m``) is
+checked against every primitive the world holds at the new time with
+:func:`~avoidman_ros.core.potential.compute_link_clearances`; a signed clearance ≤ 0 is a
+:class:`CollisionEvent`. The last link carries the hand, which touches the working object by
+design (ALGORITHMS §"Notation"). Everything is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from avoidman_ros.core.geometry import Primitive
+from avoidman_ros.core.potential import compute_link_clearances
+from avoidman_ros.core.robot import Robot
+
+#: Relative slack on the speed limit before a command counts as clipped (rounding of scaling).
+SPEED_LIMIT_TOLERANCE = 1e-12
+
+
+class WorldLike(Protocol):
+    """What the simulator reads of ``world.World`` (duck-typed).
+
+    ``compute_obstacle_ids(t)`` (stable ids aligned with ``compute_obstacles(t)``) is used when
+    present.
+    """
+
+    def compute_obstacles(self, time_s: float) -> tuple[Primitive, ...]:
+        """Ground-truth primitives present at t."""
+
+
+@dataclass(frozen=True)
+class CollisionEvent:
+    """An intermediate link touching or penetrating an obstacle after a step.
+
+    Attributes:
+        time_s: Time of the state that collides, s.
+        link: Link index (1-based, 1..n−1; link i is the segment P[i-1]–P[i]).
+        obstacle_index: Index into ``world.compute_obstacles(time_s)``.
+        depth_m: Penetration depth, −clearance ≥ 0, m.
+        obstacle_id: Stable id from ``world.compute_obstacle_ids`` if the world has it.
+    """
+
+    time_s: float
+    link: int
+    obstacle_index: int
+    depth_m: float
+    obstacle_id: str | None = None
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """State after one simulator step.
+
+    Attributes:
+        time_s: New time, s.
+        q: Joint angles, (n,), rad.
+        velocity: Actuator (joint) velocity at the end of the step, (n,), rad/s.
+        command: Command actually applied (after speed clipping), (n,), rad/s.
+        speed_limited: Joints whose command was clipped, (n,) bool.
+        joint_limited: Joints clipped to a position limit, (n,) bool.
+        collisions: Collision events of this step.
+        min_clearance_m: Smallest clearance of each intermediate link 1..n−1 over the primitives
+            present, (n−1,), m; +inf where there is none.
+    """
+
+    time_s: float
+    q: np.ndarray
+    velocity: np.ndarray
+    command: np.ndarray
+    speed_limited: np.ndarray
+    joint_limited: np.ndarray
+    collisions: tuple[CollisionEvent, ...]
+    min_clearance_m: np.ndarray
+
+
+class KinematicSimulator:
+    """Joint-space simulator with RK4, speed/position limits and collision recording.
+
+    Attributes:
+        robot: The manipulator.
+        step_s: h, the control step, s.
+        actuator_time_constant_s: τ of the first-order lag, s; 0 = ideal actuator.
+        substeps: RK4 steps per control step (≥ the requested number, ≥ h/τ for the lag).
+        world: Object with ``compute_obstacles(t)``, or None (no collision checks).
+        link_radius_m: Link capsule radius for collision checks, m.
+        time_s: Current time, s.
+        q: Current joint angles, (n,), rad.
+        velocity: Current actuator velocity, (n,), rad/s.
+        speed_limit_hits: Joint-steps whose command was clipped since :meth:`reset`.
+        joint_limit_hits: Joint-steps clipped to a position limit since :meth:`reset`.
+        collision_events: Every collision event since :meth:`reset`.
+        step_count: Steps since :meth:`reset`.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        step_s: float = 0.03,
+        actuator_time_constant_s: float = 0.0,
+        world: WorldLike | None = None,
+        link_radius_m: float | None = None,
+        substeps: int = 1,
+    ) -> None:
+        """Build the simulator (call :meth:`reset` before stepping).
+
+        Args:
+            robot: The manipulator.
+            step_s: Control step h, s (> 0).
+            actuator_time_constant_s: First-order lag τ, s (≥ 0; 0 = ideal).
+            world: Ground truth obstacles, duck-typed; None for free space.
+            link_radius_m: Capsule radius; defaults to ``robot.link_radius_m``.
+            substeps: Requested RK4 steps per control step (≥ 1).
+
+        Raises:
+            ValueError: On an invalid parameter, naming it.
+        """
+        if not float(step_s) > 0.0:
+            raise ValueError(f"simulator step_s must be > 0, got {step_s}")
+        if not float(actuator_time_constant_s) >= 0.0:
+            raise ValueError(f"simulator actuator_time_constant_s must be >= 0, got {actuator_time_constant_s}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"simulator substeps must be an integer >= 1, got {substeps}")
+        radius = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
+        if not radius > 0.0:
+            raise ValueError(f"simulator link_radius_m must be > 0, got {link_radius_m}")
+        self.robot: Robot = robot
+        self.step_s: float = float(step_s)
+        self.actuator_time_constant_s: float = float(actuator_time_constant_s)
+        required = 1 if self.actuator_time_constant_s == 0.0 else math.ceil(self.step_s / self.actuator_time_constant_s)
+        self.substeps: int = max(int(substeps), required)
+        self.world: WorldLike | None = world
+        self.link_radius_m: float = radius
+        self._lower = np.asarray(robot.lower_limits_rad, dtype=float)
+        self._upper = np.asarray(robot.upper_limits_rad, dtype=float)
+        self._speed_limits = np.asarray(robot.velocity_limits_rad_s, dtype=float)
+        self._links = tuple(range(1, robot.nq))
+        self.reset(np.zeros(robot.nq))
+
+    def reset(self, q0: np.ndarray, t0: float = 0.0, velocity0: np.ndarray | None = None) -> None:
+        """Start over at q0 (at rest unless ``velocity0`` is given) and clear the counters.
+
+        Args:
+            q0: Initial joint angles, (n,), rad.
+            t0: Initial time, s.
+            velocity0: Initial actuator velocity, (n,), rad/s (lag actuator only; default 0).
+
+        Raises:
+            ValueError: On a wrong shape.
+        """
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (self.robot.nq,):
+            raise ValueError(f"q0 must have shape ({self.robot.nq},), got {q0.shape}")
+        self.time_s: float = float(t0)
+        self.q: np.ndarray = q0.copy()
+        velocity = np.zeros(self.robot.nq) if velocity0 is None else np.array(velocity0, dtype=float)
+        if velocity.shape != (self.robot.nq,):
+            raise ValueError(f"velocity0 must have shape ({self.robot.nq},), got {velocity.shape}")
+        self.velocity: np.ndarray = velocity
+        self.speed_limit_hits: int = 0
+        self.joint_limit_hits: int = 0
+        self.collision_events: list[CollisionEvent] = []
+        self.step_count: int = 0
+
+    def step(self, command: np.ndarray) -> StepResult:
+        """Advance by h under a joint velocity command held over the step.
+
+        Args:
+            command: Joint velocity command u, (n,), rad/s.
+
+        Returns:
+            The new state, what was clipped, and the collisions at the new time.
+        """
+        command = np.asarray(command, dtype=float)
+        if command.shape != (self.robot.nq,):
+            raise ValueError(f"command must have shape ({self.robot.nq},), got {command.shape}")
+        speed_limited = np.abs(command) > self._speed_limits * (1.0 + SPEED_LIMIT_TOLERANCE)
+        applied = np.clip(command, -self._speed_limits, self._speed_limits)
+        q, velocity = self._integrate(self.q, self.velocity, applied)
+
+        above, below = q > self._upper, q < self._lower
+        joint_limited = above | below
+        q = np.clip(q, self._lower, self._upper)
+        # Zero only the velocity that points into the limit (a lag actuator may be leaving it).
+        velocity = np.where((above & (velocity > 0.0)) | (below & (velocity < 0.0)), 0.0, velocity)
+
+        self.step_count += 1
+        self.time_s = self.time_s + self.step_s
+        self.q, self.velocity = q, velocity
+        self.speed_limit_hits += int(np.count_nonzero(speed_limited))
+        self.joint_limit_hits += int(np.count_nonzero(joint_limited))
+        collisions, min_clearance = self.compute_contacts(q, self.time_s)
+        self.collision_events.extend(collisions)
+        return StepResult(
+            time_s=self.time_s,
+            q=q.copy(),
+            velocity=velocity.copy(),
+            command=applied,
+            speed_limited=speed_limited,
+            joint_limited=joint_limited,
+            collisions=collisions,
+            min_clearance_m=min_clearance,
+        )
+
+    def compute_contacts(self, q: np.ndarray, time_s: float) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
+        """Collisions of the intermediate links with the world at t, and per-link min clearance.
+
+        Args:
+            q: Joint angles, (n,), rad.
+            time_s: Time at which the world is queried, s.
+
+        Returns:
+            ``(events, min_clearance (n−1,) m)``; no world or no primitives gives no events and +inf.
+        """
+        obstacles = () if self.world is None else tuple(self.world.compute_obstacles(time_s))
+        if not obstacles:
+            return (), np.full(len(self._links), np.inf)
+        state = self.robot.compute_chain_state(np.asarray(q, dtype=float)[None, :])
+        clearances = compute_link_clearances(state, obstacles, self.link_radius_m, self._links)
+        clearance = clearances.clearance_m[0]  # (n-1, K)
+        ids = None
+        if hasattr(self.world, "compute_obstacle_ids"):
+            ids = tuple(self.world.compute_obstacle_ids(time_s))
+        events = tuple(
+            CollisionEvent(
+                time_s=float(time_s),
+                link=self._links[row],
+                obstacle_index=int(column),
+                depth_m=float(-clearance[row, column]),
+                obstacle_id=None if ids is None else ids[column],
+            )
+            for row, column in zip(*np.nonzero(clearance <= 0.0))
+        )
+        return events, clearance.min(axis=1)
+
+    def _integrate(self, q: np.ndarray, velocity: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Classical RK4 over h in ``substeps`` steps with the command held (zero-order hold)."""
+        h = self.step_s / self.substeps
+        if self.actuator_time_constant_s == 0.0:
+            # q̇ = u: all four stages equal u; written out so the result is q + h u.
+            for _ in range(self.substeps):
+                q = q + h * command
+            return q, command.copy()
+        rate = 1.0 / self.actuator_time_constant_s
+        for _ in range(self.substeps):
+            # State [q, v], f(q, v) = (v, (u − v)/τ).
+            k1_q, k1_v = velocity, rate * (command - velocity)
+            v2 = velocity + 0.5 * h * k1_v
+            k2_q, k2_v = v2, rate * (command - v2)
+            v3 = velocity + 0.5 * h * k2_v
+            k3_q, k3_v = v3, rate * (command - v3)
+            v4 = velocity + h * k3_v
+            k4_q, k4_v = v4, rate * (command - v4)
+            q = q + (h / 6.0) * (k1_q + 2.0 * k2_q + 2.0 * k3_q + k4_q)
+            velocity = velocity + (h / 6.0) * (k1_v + 2.0 * k2_v + 2.0 * k3_v + k4_v)
+        return q, velocity

@@ -1,0 +1,185 @@
+"""Kinematic simulator: RK4, actuator lag, limits, collision recording."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from avoidman_ros.core.geometry import Box, Sphere
+from avoidman_ros.core.simulator import KinematicSimulator
+
+STEP_S = 0.03
+
+
+def static_world(*primitives):
+    return SimpleNamespace(compute_obstacles=lambda time_s: tuple(primitives))
+
+
+def test_ideal_actuator_constant_command(planar4):
+    simulator = KinematicSimulator(planar4, step_s=STEP_S)
+    q0 = np.array([0.1, -0.2, 0.3, 0.4])
+    command = np.array([0.5, -0.25, 0.125, 1.0])
+    simulator.reset(q0)
+    result = simulator.step(command)
+    np.testing.assert_array_equal(result.q, q0 + STEP_S * command)
+    np.testing.assert_array_equal(result.velocity, command)
+    assert result.time_s == pytest.approx(STEP_S)
+    for _ in range(9):
+        result = simulator.step(command)
+    np.testing.assert_allclose(result.q, q0 + 10 * STEP_S * command, atol=1e-14)
+    assert simulator.step_count == 10 and simulator.speed_limit_hits == 0 and simulator.joint_limit_hits == 0
+
+
+def lag_closed_form(q0, command, tau, t):
+    decay = np.exp(-t / tau)
+    return q0 + command * (t - tau * (1.0 - decay)), command * (1.0 - decay)
+
+
+def run_lag(robot, tau, substeps, duration_s=1.0):
+    simulator = KinematicSimulator(robot, step_s=STEP_S, actuator_time_constant_s=tau, substeps=substeps)
+    q0 = np.array([0.2, -0.1, 0.0, 0.3])
+    command = np.array([0.8, -0.5, 1.0, 0.3])
+    simulator.reset(q0)
+    worst = 0.0
+    for _ in range(int(round(duration_s / STEP_S))):
+        result = simulator.step(command)
+        q_exact, v_exact = lag_closed_form(q0, command, tau, result.time_s)
+        worst = max(worst, np.abs(result.q - q_exact).max(), np.abs(result.velocity - v_exact).max())
+    return worst
+
+
+def test_first_order_lag_matches_closed_form(planar4):
+    tau = 0.2
+    x = STEP_S / tau
+    # One RK4 step multiplies the transient by g, the 4th-order Taylor polynomial of e^{-x}:
+    # g − e^{-x} ≈ x^5/120 (6.3e-7 here). The velocity error after k steps is then about
+    # |u| k e^{-(k-1)x} (x^5/120), largest at k = 1/x: |u| e^{x-1} x^4/120 ≈ 1.8e-6 for |u| = 1.
+    # So 1e-8 over 1 s needs substeps; RK4 being 4th order, 10 substeps gain 10^4.
+    bound = 1.2 * 1.0 * np.exp(x - 1.0) * x**4 / 120.0
+    one_step = run_lag(planar4, tau, substeps=1)
+    assert 1e-8 < one_step < bound
+    two_steps = run_lag(planar4, tau, substeps=2)
+    assert 12.0 < one_step / two_steps < 20.0
+    assert run_lag(planar4, tau, substeps=10) <= 1e-8
+
+
+def test_lag_substeps_follow_fast_actuators(planar4):
+    simulator = KinematicSimulator(planar4, step_s=STEP_S, actuator_time_constant_s=0.004)
+    assert simulator.substeps == 8  # ceil(h / τ): RK4 stays accurate and stable
+
+
+def test_speed_limits_are_enforced_and_counted(planar4):
+    simulator = KinematicSimulator(planar4, step_s=STEP_S)
+    limits = planar4.velocity_limits_rad_s
+    simulator.reset(np.zeros(4))
+    command = np.array([2.0, -3.0, 0.5, limits[3]])  # the last one exactly at the limit
+    result = simulator.step(command)
+    np.testing.assert_array_equal(result.speed_limited, [True, True, False, False])
+    np.testing.assert_array_equal(result.command, [limits[0], -limits[1], 0.5, limits[3]])
+    np.testing.assert_allclose(result.q, STEP_S * result.command, atol=1e-15)
+    simulator.step(command)
+    assert simulator.speed_limit_hits == 4
+
+
+def test_joint_limits_are_enforced_and_counted(pa10):
+    simulator = KinematicSimulator(pa10, step_s=STEP_S)
+    q0 = np.zeros(7)
+    q0[1] = pa10.upper_limits_rad[1] - 0.01  # S2 just below its upper limit
+    q0[3] = pa10.lower_limits_rad[3] + 0.05
+    simulator.reset(q0)
+    command = np.zeros(7)
+    command[1] = 0.9  # 0.027 rad per step: crosses the limit in the first step
+    command[3] = -1.0  # 0.03 rad per step: crosses in the second step
+    first = simulator.step(command)
+    assert first.q[1] == pa10.upper_limits_rad[1] and first.velocity[1] == 0.0
+    np.testing.assert_array_equal(first.joint_limited, [False, True, False, False, False, False, False])
+    second = simulator.step(command)
+    assert second.q[3] == pa10.lower_limits_rad[3] and second.velocity[3] == 0.0
+    assert second.joint_limited[1] and second.joint_limited[3]
+    assert simulator.joint_limit_hits == 3
+    # Commanding away from the limit leaves it at once.
+    away = simulator.step(-command)
+    assert away.q[1] == pytest.approx(pa10.upper_limits_rad[1] - 0.027)
+    assert not away.joint_limited.any() and simulator.joint_limit_hits == 3
+
+
+def test_lag_actuator_keeps_velocity_leaving_a_limit(pa10):
+    simulator = KinematicSimulator(pa10, step_s=STEP_S, actuator_time_constant_s=0.2)
+    q0 = np.zeros(7)
+    q0[1] = pa10.upper_limits_rad[1]
+    velocity0 = np.zeros(7)
+    velocity0[1] = -0.5  # moving away from the upper limit
+    simulator.reset(q0, velocity0=velocity0)
+    result = simulator.step(np.zeros(7))
+    assert not result.joint_limited[1] and result.velocity[1] < 0.0
+
+
+def test_collision_with_a_box_is_recorded(planar4):
+    # The arm starts stretched along x. Joint 2 turns up at w rad/s while joint 3 turns back at
+    # −w, so link 2 (from P1 = (0.25, 0), angle q2) rises and links 3, 4 stay horizontal. A box
+    # above link 2 spans x in [0.3, 0.4] with its bottom face at y = 0.05; the rising link first
+    # meets its corner c = (0.4, 0.05), at the perpendicular distance
+    # d(q2) = 0.05 cos q2 − 0.15 sin q2 from the link's line, i.e. contact when d = radius.
+    box = Box(center_m=np.array([0.35, 0.15, 0.0]), half_extents_m=np.array([0.05, 0.1, 0.2]))
+    simulator = KinematicSimulator(planar4, step_s=STEP_S, world=static_world(box))
+    radius = planar4.link_radius_m
+    rate = 0.4
+    simulator.reset(np.zeros(4))
+    command = np.array([0.0, rate, -rate, 0.0])
+    amplitude, phase = np.hypot(0.05, 0.15), np.arctan2(0.15, 0.05)
+    contact_angle = np.arccos(radius / amplitude) - phase  # 0.05 cos q − 0.15 sin q = radius
+    expected_step = int(np.ceil(contact_angle / (rate * STEP_S)))
+    for step in range(1, 30):
+        result = simulator.step(command)
+        if result.collisions:
+            break
+        assert result.min_clearance_m.min() > 0.0
+    assert step == expected_step
+    events = result.collisions
+    assert [event.link for event in events] == [2]
+    assert events[0].obstacle_index == 0 and events[0].obstacle_id is None
+    assert events[0].time_s == pytest.approx(expected_step * STEP_S)
+    q2 = rate * expected_step * STEP_S
+    assert events[0].depth_m == pytest.approx(radius - (0.05 * np.cos(q2) - 0.15 * np.sin(q2)), abs=1e-12)
+    assert result.min_clearance_m[1] == pytest.approx(-events[0].depth_m)
+    assert simulator.collision_events == list(events)
+
+
+def test_min_clearance_and_obstacle_ids(planar4):
+    sphere = Sphere(center_m=np.array([0.0, 0.4, 0.0]), radius_m=0.05)
+    world = SimpleNamespace(compute_obstacles=lambda t: (sphere,), compute_obstacle_ids=lambda t: ("object:0",))
+    simulator = KinematicSimulator(planar4, step_s=STEP_S, world=world)
+    q = np.array([np.pi / 2, 0.0, -np.pi / 2, 0.0])  # links 1, 2 up the y axis to (0, 0.5)
+    simulator.reset(q)
+    result = simulator.step(np.zeros(4))
+    # Links 1 and 2 pass through the sphere's centre: depth = sphere radius + link radius.
+    assert [(e.link, e.obstacle_id) for e in result.collisions] == [(2, "object:0")]
+    assert result.collisions[0].depth_m == pytest.approx(0.05 + planar4.link_radius_m)
+    # Link 1 ends at (0, 0.25): clearance 0.4 − 0.05 − 0.25 − radius; link 3 runs along x at y = 0.5.
+    np.testing.assert_allclose(
+        result.min_clearance_m,
+        [0.1 - planar4.link_radius_m, -(0.05 + planar4.link_radius_m), 0.1 - 0.05 - planar4.link_radius_m],
+        atol=1e-12,
+    )
+    free = KinematicSimulator(planar4, step_s=STEP_S)
+    free.reset(q)
+    assert np.all(np.isinf(free.step(np.zeros(4)).min_clearance_m))
+
+
+def test_simulation_is_deterministic(pa10):
+    def run():
+        simulator = KinematicSimulator(pa10, step_s=STEP_S, actuator_time_constant_s=0.1)
+        simulator.reset(np.full(7, 0.2))
+        rng = np.random.default_rng(0)
+        return np.array([simulator.step(rng.normal(size=7)).q for _ in range(20)])
+
+    np.testing.assert_array_equal(run(), run())
+
+
+def test_invalid_parameters(planar4):
+    with pytest.raises(ValueError, match="step_s"):
+        KinematicSimulator(planar4, step_s=0.0)
+    with pytest.raises(ValueError, match="actuator_time_constant_s"):
+        KinematicSimulator(planar4, actuator_time_constant_s=-1.0)
+    with pytest.raises(ValueError, match="q0"):
+        KinematicSimulator(planar4).reset(np.zeros(3))
