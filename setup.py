@@ -12,7 +12,17 @@ from setuptools import find_packages, setup
 PACKAGE_NAME = "avoidman_ros"
 
 CONSOLE_SCRIPTS = [
+    # Tools for a person at a terminal.
     "avoidman-inspect = avoidman_ros.cli.inspect:main",
+    "avoidman-run = avoidman_ros.cli.run:main",
+    "avoidman-launch = avoidman_ros.cli.launch:main",
+    # Nodes, found by `ros2 run avoidman_ros <name>` in lib/avoidman_ros (setup.cfg).
+    "simulator = avoidman_ros.nodes.simulator:main",
+    "camera_window = avoidman_ros.nodes.camera_window:main",
+    "planner = avoidman_ros.nodes.planner:main",
+    "controller = avoidman_ros.nodes.controller:main",
+    "recorder = avoidman_ros.nodes.recorder:main",
+    "player = avoidman_ros.nodes.player:main",
 ]
 
 setup(
@@ -24,6 +34,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE_NAME]),
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         ("share/" + PACKAGE_NAME + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE_NAME + "/config/scenarios", glob("config/scenarios/*.yaml")),
         ("share/" + PACKAGE_NAME + "/urdf", glob("avoidman_ros/urdf/*.urdf")),
     ],
     install_requires=["setuptools"],

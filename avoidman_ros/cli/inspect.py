@@ -9,7 +9,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -17,22 +16,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from avoidman_ros.cli.common import OneLineParser
 from avoidman_ros.core.amsip import AmsipEvaluator
 from avoidman_ros.core.configuration import ConfigurationError
 from avoidman_ros.core.obstacles import load_obstacle_file
 from avoidman_ros.core.potential import FirasPotential, ObstaclePotential
 from avoidman_ros.core.robot import TaskKind
 from avoidman_ros.core.robots import ROBOT_SPECS, list_robot_names, load_robot
-
-EXIT_USAGE = 2
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse that reports bad input as one line and exit status 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
 
 def parse_configuration(text: str, joint_count: int) -> np.ndarray:
     """Parse ``v1,v2,...`` (rad) into n finite numbers.

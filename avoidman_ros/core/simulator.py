@@ -42,6 +42,7 @@ from typing import Protocol
 
 import numpy as np
 
+from avoidman_ros.core.encoding import step_time_s
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.potential import compute_link_clearances
 from avoidman_ros.core.robot import Robot
@@ -183,6 +184,7 @@ class KinematicSimulator:
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (self.robot.nq,):
             raise ValueError(f"q0 must have shape ({self.robot.nq},), got {q0.shape}")
+        self.start_time_s: float = float(t0)
         self.time_s: float = float(t0)
         self.q: np.ndarray = q0.copy()
         velocity = np.zeros(self.robot.nq) if velocity0 is None else np.array(velocity0, dtype=float)
@@ -217,7 +219,9 @@ class KinematicSimulator:
         velocity = np.where((above & (velocity > 0.0)) | (below & (velocity < 0.0)), 0.0, velocity)
 
         self.step_count += 1
-        self.time_s = self.time_s + self.step_s
+        # From the integer step count in whole nanoseconds, as every node computes sim time, so
+        # no process accumulates its own rounding.
+        self.time_s = self.start_time_s + step_time_s(self.step_count, self.step_s)
         self.q, self.velocity = q, velocity
         self.speed_limit_hits += int(np.count_nonzero(speed_limited))
         self.joint_limit_hits += int(np.count_nonzero(joint_limited))

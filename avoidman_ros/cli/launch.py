@@ -1,0 +1,315 @@
+"""``avoidman-launch``: one episode through the ROS 2 node graph, recorded to MCAP.
+
+Starts ``recorder``, ``camera_window``, ``planner``, ``controller`` and ``simulator`` as separate
+processes on a run-specific ``ROS_DOMAIN_ID`` with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
+lets them discover each other (each node announces ready once its subscribers, the recorder
+included, are matched; the simulator starts stepping only then), shows progress, waits for the
+episode to end, stops every node with SIGINT (the recorder finalises the bag) and prints the same
+summary as ``avoidman-run`` plus ``bag``.
+
+Usage::
+
+    avoidman-launch --scenario planar_af --mode multi_preview --seed 0 --json out.json
+    avoidman-launch --scenario pa10_straight --mode predictive1 --realtime --bag bags/rt.mcap
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import yaml
+
+from avoidman_ros.cli.common import OneLineParser, TerminalProgress
+from avoidman_ros.core.configuration import ConfigurationError
+from avoidman_ros.core.controllers import CONTROLLER_MODES
+from avoidman_ros.core.metrics import format_summary
+from avoidman_ros.core.scenario import load_scenario
+from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
+
+#: Episode nodes in start order (the simulator last: it waits for the others anyway).
+NODE_NAMES = ("recorder", "camera_window", "planner", "controller", "simulator")
+
+#: Every topic of the graph, recorded into the bag (README "Topics").
+RECORDED_TOPICS = (
+    "/clock",
+    "/joint_states",
+    "/joint_command",
+    "/camera/targets",
+    "/camera/obstacles",
+    "/camera/window",
+    "/planner/imaginary_manipulators",
+    "/planner/peaks",
+    "/planner/amsip",
+    "/planner/markers",
+    "/controller/predictions",
+    "/avoidman/metrics",
+    "/avoidman/markers",
+    "/avoidman/summary",
+    "/avoidman/ready",
+    "/diagnostics",
+)
+
+#: Seconds to wait for nodes to stop after SIGINT before SIGKILL.
+STOP_TIMEOUT_S = 20.0
+
+
+class _PlainDumper(yaml.SafeDumper):
+    """YAML without anchors/aliases: rcl's parameter-file parser rejects them."""
+
+    def ignore_aliases(self, data: object) -> bool:
+        return True
+
+
+def default_bag_path(scenario: str, mode: str, seed: int) -> Path:
+    """``bags/<scenario>_<mode>_s<seed>_<UTC time>.mcap`` under the current directory."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return Path("bags") / f"{scenario}_{mode}_s{seed}_{stamp}.mcap"
+
+
+def run_domain_id() -> int:
+    """A domain id for this run, spread by process id so concurrent runs rarely share one."""
+    return 1 + os.getpid() % MAX_DOMAIN_ID
+
+
+def node_parameters(
+    scenario: str, mode: str, seed: int, overrides: Sequence[str], bag: Path, summary_path: Path, realtime: bool, metadata: dict
+) -> dict:
+    """The ``--params-file`` contents for every node (``ros__parameters`` per node name)."""
+    shared = {"scenario": scenario, "mode": mode, "seed": seed, "overrides": list(overrides) or [""], "use_sim_time": True}
+    # Each count names who must be subscribed before the node may announce ready (the recorder is
+    # one of them on every topic), so nothing published after the start is lost.
+    sim_time_nodes = 4  # camera_window, planner, controller, recorder subscribe /clock
+    camera_obstacle_readers = 2 + (1 if mode == "potential" else 0)
+    return {
+        "recorder": {
+            "ros__parameters": {
+                "bag_path": str(bag),
+                "topics": list(RECORDED_TOPICS),
+                "discovery_timeout_s": 120.0,
+                # JSON is YAML, and one line of it survives rcl's parameter-file parser intact.
+                "metadata_yaml": json.dumps(metadata, ensure_ascii=False),
+            }
+        },
+        "camera_window": {
+            "ros__parameters": {
+                **shared,
+                "expected_subscribers": ["/camera/targets:2", f"/camera/obstacles:{camera_obstacle_readers}", "/camera/window:1", "/diagnostics:1"],
+            }
+        },
+        "planner": {
+            "ros__parameters": {
+                **shared,
+                "expected_subscribers": [
+                    "/planner/imaginary_manipulators:2",
+                    "/planner/peaks:1",
+                    "/planner/amsip:1",
+                    "/planner/markers:1",
+                    "/diagnostics:1",
+                ],
+            }
+        },
+        "controller": {
+            "ros__parameters": {
+                **shared,
+                "expected_subscribers": ["/joint_command:2", "/controller/predictions:1", "/diagnostics:1"],
+            }
+        },
+        "simulator": {
+            "ros__parameters": {
+                **shared,
+                "use_sim_time": False,  # it is the clock
+                "stepping": "realtime" if realtime else "lockstep",
+                "required_nodes": ["camera_window", "planner", "controller"],
+                "summary_path": str(summary_path),
+                "progress_interval_s": 0.2,
+                "expected_subscribers": [
+                    "/joint_states:4",
+                    f"/clock:{sim_time_nodes}",
+                    "/avoidman/metrics:1",
+                    "/avoidman/markers:1",
+                    "/avoidman/summary:1",
+                    "/diagnostics:1",
+                ],
+            }
+        },
+    }
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(prog="avoidman-launch", description="Run one episode through the ROS 2 node graph and record it.")
+    parser.add_argument("--scenario", required=True, help="scenario name or YAML path")
+    parser.add_argument("--mode", required=True, help=f"controller mode: {', '.join(CONTROLLER_MODES)}")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the GA and the camera noise (default 0)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    parser.add_argument("--bag", help="output MCAP file (default bags/<scenario>_<mode>_s<seed>_<time>.mcap)")
+    parser.add_argument("--realtime", action="store_true", help="step on the wall clock at 1/h instead of lockstep")
+    parser.add_argument("--json", metavar="FILE", help="write the summary (with 'bag') as one JSON object")
+    parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many wall seconds (default 3600)")
+    return parser
+
+
+class NodeProcesses:
+    """The node processes of one run, started and stopped together."""
+
+    def __init__(self) -> None:
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+
+    def start(self, name: str, params_file: Path, environment: dict, log_directory: Path, capture_stdout: bool = False) -> subprocess.Popen:
+        log = log_directory / f"{name}.log"
+        self.logs[name] = log
+        command = [sys.executable, "-m", f"avoidman_ros.nodes.{name}", "--ros-args", "--params-file", str(params_file)]
+        stream = open(log, "w")
+        process = subprocess.Popen(
+            command,
+            env=environment,
+            stdout=subprocess.PIPE if capture_stdout else stream,
+            stderr=stream,
+            text=True,
+            start_new_session=True,  # Ctrl-C reaches the launcher only; it stops the nodes in order
+        )
+        self.processes[name] = process
+        return process
+
+    def failed(self) -> tuple[str, int] | None:
+        """A node that exited with an error status, if any."""
+        for name, process in self.processes.items():
+            code = process.poll()
+            if code not in (None, 0):
+                return name, code
+        return None
+
+    def stop(self, names: Sequence[str]) -> None:
+        """SIGINT the named nodes, wait, SIGKILL what is left."""
+        for name in names:
+            process = self.processes.get(name)
+            if process is not None and process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for name in names:
+            process = self.processes.get(name)
+            if process is None:
+                continue
+            try:
+                process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+    def log_tail(self, name: str, lines: int = 1) -> str:
+        try:
+            text = self.logs[name].read_text().strip().splitlines()
+        except (KeyError, OSError):
+            return ""
+        return " | ".join(text[-lines:])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    if arguments.mode not in CONTROLLER_MODES:
+        parser.error(f"unknown mode '{arguments.mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
+    if arguments.seed < 0:
+        parser.error(f"--seed must be >= 0, got {arguments.seed}")
+    try:
+        scenario = load_scenario(arguments.scenario, arguments.set)
+    except (ConfigurationError, ValueError) as error:
+        parser.error(str(error))
+    bag = Path(arguments.bag) if arguments.bag else default_bag_path(scenario.name, arguments.mode, arguments.seed)
+    if bag.exists():
+        parser.error(f"--bag {bag}: file exists (the recorder never overwrites a bag)")
+    if not bag.parent.exists():
+        bag.parent.mkdir(parents=True)
+    if arguments.json is not None and not os.access(os.path.dirname(os.path.abspath(arguments.json)), os.W_OK):
+        parser.error(f"--json {arguments.json}: directory is not writable")
+
+    domain_id = run_domain_id()
+    environment = node_environment(domain_id)
+    work = Path(tempfile.mkdtemp(prefix="avoidman-launch-"))
+    summary_path = work / "summary.json"
+    metadata = {
+        "avoidman_run": {
+            "scenario": scenario.name,
+            "scenario_source": scenario.source,
+            "scenario_yaml": yaml.safe_dump(dict(scenario.raw), sort_keys=False),
+            "mode": arguments.mode,
+            "seed": arguments.seed,
+            "overrides": list(arguments.set),
+            "stepping": "realtime" if arguments.realtime else "lockstep",
+            "ros_domain_id": domain_id,
+        }
+    }
+    params_file = work / "params.yaml"
+    params_file.write_text(
+        yaml.dump(
+            node_parameters(scenario.source, arguments.mode, arguments.seed, arguments.set, bag.resolve(), summary_path, arguments.realtime, metadata),
+            Dumper=_PlainDumper,
+            sort_keys=False,
+            width=float("inf"),
+            allow_unicode=True,
+        )
+    )
+    nodes = NodeProcesses()
+    progress = TerminalProgress(f"{scenario.name}/{arguments.mode} (graph)")
+    started = time.perf_counter()
+    interrupted = False
+    try:
+        for name in NODE_NAMES:
+            process = nodes.start(name, params_file, environment, work, capture_stdout=(name == "simulator"))
+        simulator = nodes.processes["simulator"]
+        threading.Thread(target=_follow_progress, args=(simulator, progress), daemon=True).start()
+        while simulator.poll() is None:
+            failure = nodes.failed()
+            if failure is not None:
+                name, code = failure
+                print(f"avoidman-launch: error: node {name} exited with status {code}: {nodes.log_tail(name)}", file=sys.stderr)
+                nodes.stop(NODE_NAMES)
+                return 1
+            if time.perf_counter() - started > arguments.timeout:
+                print(f"avoidman-launch: error: episode did not finish within {arguments.timeout:.0f} s", file=sys.stderr)
+                nodes.stop(NODE_NAMES)
+                return 1
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        # Producers first, the recorder last, so it drains everything before finalising the bag.
+        nodes.stop([name for name in NODE_NAMES if name != "recorder"])
+        nodes.stop(["recorder"])
+    if interrupted:
+        print(f"avoidman-launch: interrupted; bag finalised at {bag}", file=sys.stderr)
+        return 130
+    if nodes.processes["simulator"].returncode != 0 or not summary_path.exists():
+        print(f"avoidman-launch: error: simulator failed: {nodes.log_tail('simulator', 3)}", file=sys.stderr)
+        return 1
+    summary = json.loads(summary_path.read_text())
+    summary["bag"] = str(bag)
+    summary["graph_wall_time"] = time.perf_counter() - started
+    summary["ros_domain_id"] = domain_id
+    print(format_summary(summary))
+    print(f"  bag: {bag}")
+    if arguments.json is not None:
+        with open(arguments.json, "w") as stream:
+            json.dump(summary, stream, indent=2)
+            stream.write("\n")
+    return 0
+
+
+def _follow_progress(process: subprocess.Popen, progress: TerminalProgress) -> None:
+    for line in process.stdout:
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "progress":
+            progress(int(parts[1]), int(parts[2]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,271 @@
+"""The moving camera window: what the controller knows of the trajectory and the obstacles.
+
+The seeds' camera moves synchronously with the hand and sees a restricted area around it
+(000 §I and Fig.1, 002 Fig.1): the desired trajectory is known only where it lies inside that
+window, and the working object and obstacles only once they have entered it — an obstacle may
+appear suddenly. Here the window is a world-aligned box or a sphere whose centre is the measured
+hand position plus a fixed offset (world axes).
+
+Measurement (DESIGN.md, "Shared data types"):
+
+* ``future_times_s`` are t_i* = t + i·t̂, i = 1..p. The target r_d(t_i*) is reported when its
+  (true) position lies inside the window *now*, else None. Beyond the trajectory end r_d is
+  clamped to the end target, which is reported when the end point is inside.
+* ``seen_obstacles`` is memory: every primitive (working-object piece or obstacle) any part of
+  which has been inside the window at some measurement so far, at the pose it had when last
+  seen; a moving obstacle is updated while it stays in view and keeps its last pose after.
+  "Inside" is an exact intersection test: sphere window → ``sd(centre) ≤ radius``; box window →
+  a convex–convex GJK test with coal (touching counts).
+* Noise: each measurement adds fresh zero-mean Gaussian noise (std ``noise_std_m`` per axis) to
+  the reported target positions and to the position of every obstacle seen in that
+  measurement (the remembered pose keeps the noise of its last sighting). The generator is
+  ``np.random.default_rng(seed)``, restarted by :meth:`CameraWindow.reset`; with zero noise the
+  measurement is exact and no random numbers are drawn.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Primitive, Sphere
+from avoidman_ros.core.robot import HandTarget
+from avoidman_ros.core.trajectory import HandTrajectory
+from avoidman_ros.core.world import World, translate_primitive
+
+#: Window shapes.
+WINDOW_SHAPES = ("box", "sphere")
+
+#: Touching the window counts as seen: coal's security margin (m) for the box test.
+CONTACT_MARGIN_M = 1e-9
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One camera measurement (DESIGN.md).
+
+    Attributes:
+        time_s: Measurement time t, s.
+        future_times_s: t + i·t̂ for i = 1..p, (p,) s.
+        future_targets: r_d(t_i*) (noisy when the camera is), or None where it is outside the window.
+        seen_obstacles: Every primitive seen so far, at its last seen pose, in world order
+            (working object first).
+        seen_obstacle_ids: Stable ids (:mod:`avoidman_ros.core.world`) aligned with ``seen_obstacles``.
+    """
+
+    time_s: float
+    future_times_s: np.ndarray
+    future_targets: list[HandTarget | None]
+    seen_obstacles: tuple[Primitive, ...]
+    seen_obstacle_ids: tuple[str, ...] = ()
+
+    @property
+    def visible_count(self) -> int:
+        """How many future targets are visible."""
+        return sum(target is not None for target in self.future_targets)
+
+
+def _rotation_taking_z_to(direction: np.ndarray) -> np.ndarray:
+    quaternion = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), direction)
+    return np.array(quaternion.matrix())
+
+
+def _transform(rotation: np.ndarray, translation: np.ndarray) -> coal.Transform3s:
+    transform = coal.Transform3s()
+    transform.setRotation(np.asarray(rotation, dtype=float))
+    transform.setTranslation(np.asarray(translation, dtype=float))
+    return transform
+
+
+def to_coal_shape(primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+    """A coal shape and its placement for a primitive.
+
+    coal's Box takes full side lengths, Cylinder and Capsule a radius and full length along their
+    local z axis, Halfspace ``(n, d)`` for ``{n·x ≤ d}``.
+    """
+    if isinstance(primitive, Sphere):
+        return coal.Sphere(primitive.radius_m), _transform(np.eye(3), primitive.center_m)
+    if isinstance(primitive, Box):
+        return coal.Box(2.0 * np.asarray(primitive.half_extents_m)), _transform(primitive.rotation, primitive.center_m)
+    if isinstance(primitive, Cylinder):
+        shape = coal.Cylinder(primitive.radius_m, 2.0 * primitive.half_length_m)
+        return shape, _transform(primitive.rotation, primitive.center_m)
+    if isinstance(primitive, Capsule):
+        axis = primitive.end_m - primitive.start_m
+        length = float(np.linalg.norm(axis))
+        midpoint = 0.5 * (primitive.start_m + primitive.end_m)
+        if length < 1e-12:
+            # A degenerate capsule is a ball (or a point: coal's spheres accept radius 0).
+            return coal.Sphere(primitive.radius_m), _transform(np.eye(3), midpoint)
+        return coal.Capsule(primitive.radius_m, length), _transform(_rotation_taking_z_to(axis / length), midpoint)
+    if isinstance(primitive, HalfSpace):
+        return coal.Halfspace(np.asarray(primitive.normal, dtype=float), primitive.offset_m), coal.Transform3s()
+    raise TypeError(f"no coal shape for {type(primitive).__name__}")
+
+
+class CameraWindow:
+    """Camera window that moves with the hand, with obstacle memory and seeded noise.
+
+    Attributes:
+        shape: ``"box"`` or ``"sphere"``.
+        half_extents_m: Box half side lengths along the world axes, (3,) m (box only, else None).
+        radius_m: Sphere radius, m (sphere only, else None).
+        offset_m: Window centre relative to the hand, world axes, (3,) m.
+        noise_std_m: Standard deviation of the position noise per axis, m (0 = exact).
+        seed: Seed of the noise generator.
+        rng: The noise generator (restarted by :meth:`reset`).
+        memory: Last seen pose of every primitive seen so far, by stable id.
+    """
+
+    def __init__(
+        self,
+        shape: str,
+        half_extents_m: Sequence[float] | None = None,
+        radius_m: float | None = None,
+        offset_m: Sequence[float] = (0.0, 0.0, 0.0),
+        noise_std_m: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        """Build the window.
+
+        Raises:
+            ValueError: Unknown shape, missing / extra size for the shape, non-positive sizes,
+                negative noise.
+        """
+        if shape not in WINDOW_SHAPES:
+            raise ValueError(f"camera shape must be one of {', '.join(WINDOW_SHAPES)}, got {shape!r}")
+        self.shape: str = shape
+        self.half_extents_m: np.ndarray | None = None
+        self.radius_m: float | None = None
+        if shape == "box":
+            if half_extents_m is None or radius_m is not None:
+                raise ValueError("a box camera window needs half_extents_m and no radius_m")
+            half = np.array(half_extents_m, dtype=float)
+            if half.shape != (3,) or not np.all(np.isfinite(half)) or np.any(half <= 0.0):
+                given = np.asarray(half_extents_m).tolist()
+                raise ValueError(f"camera half_extents_m must be 3 numbers > 0, got {given}")
+            self.half_extents_m = half
+            self._window_shape = coal.Box(2.0 * half)
+        else:
+            if radius_m is None or half_extents_m is not None:
+                raise ValueError("a sphere camera window needs radius_m and no half_extents_m")
+            radius = float(radius_m)
+            if not np.isfinite(radius) or radius <= 0.0:
+                raise ValueError(f"camera radius_m must be > 0, got {radius_m!r}")
+            self.radius_m = radius
+        offset = np.array(offset_m, dtype=float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"camera offset_m must be 3 finite numbers, got {np.asarray(offset_m).tolist()}")
+        self.offset_m: np.ndarray = offset
+        noise = float(noise_std_m)
+        if not np.isfinite(noise) or noise < 0.0:
+            raise ValueError(f"camera noise_std_m must be >= 0, got {noise_std_m!r}")
+        self.noise_std_m: float = noise
+        self.seed: int = int(seed)
+        self.rng: np.random.Generator = np.random.default_rng(self.seed)
+        self.memory: dict[str, Primitive] = {}
+
+    def clone(self, seed: int | None = None) -> "CameraWindow":
+        """A fresh window with the same geometry and noise, empty memory, and the given seed."""
+        return CameraWindow(
+            self.shape,
+            half_extents_m=None if self.half_extents_m is None else self.half_extents_m.copy(),
+            radius_m=self.radius_m,
+            offset_m=self.offset_m.copy(),
+            noise_std_m=self.noise_std_m,
+            seed=self.seed if seed is None else seed,
+        )
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget every obstacle and restart the noise generator (with ``seed`` if given)."""
+        if seed is not None:
+            self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.memory = {}
+
+    # -- geometry ----------------------------------------------------------------------------
+
+    def compute_center(self, hand_position_m: np.ndarray) -> np.ndarray:
+        """Window centre for a hand position, (3,) m."""
+        return np.asarray(hand_position_m, dtype=float).reshape(3) + self.offset_m
+
+    def contains_points(self, hand_position_m: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+        """Whether points lie inside (or on) the window, points (..., 3) → (...,) bool."""
+        offset = np.asarray(points_m, dtype=float) - self.compute_center(hand_position_m)
+        if self.shape == "box":
+            return np.all(np.abs(offset) <= self.half_extents_m, axis=-1)
+        return np.linalg.norm(offset, axis=-1) <= self.radius_m
+
+    def intersects(self, hand_position_m: np.ndarray, primitive: Primitive) -> bool:
+        """Whether any part of a primitive is inside the window (exact; touching counts)."""
+        center = self.compute_center(hand_position_m)
+        if self.shape == "sphere":
+            return bool(primitive.compute_signed_distance(center) <= self.radius_m)
+        shape, placement = to_coal_shape(primitive)
+        request = coal.CollisionRequest()
+        request.security_margin = CONTACT_MARGIN_M
+        result = coal.CollisionResult()
+        return bool(coal.collide(self._window_shape, _transform(np.eye(3), center), shape, placement, request, result))
+
+    # -- measurement -------------------------------------------------------------------------
+
+    def _noisy(self, position_m: np.ndarray) -> np.ndarray:
+        if self.noise_std_m == 0.0:
+            return np.array(position_m, dtype=float)
+        return position_m + self.rng.normal(0.0, self.noise_std_m, size=3)
+
+    def compute_measurement(
+        self,
+        time_s: float,
+        hand_position_m: np.ndarray,
+        trajectory: HandTrajectory,
+        world: World,
+        preview_time_s: float,
+        preview_count: int,
+    ) -> Measurement:
+        """Measure at time t and update the obstacle memory.
+
+        Args:
+            time_s: Current time t, s.
+            hand_position_m: Measured hand position (the window follows it), (3,) m.
+            trajectory: Desired hand trajectory.
+            world: Ground-truth environment.
+            preview_time_s: Preview interval t̂, s (> 0).
+            preview_count: Number of previews p (≥ 0).
+
+        Returns:
+            The :class:`Measurement`.
+        """
+        if not preview_time_s > 0.0:
+            raise ValueError(f"preview_time_s must be > 0, got {preview_time_s!r}")
+        if int(preview_count) != preview_count or preview_count < 0:
+            raise ValueError(f"preview_count must be an integer >= 0, got {preview_count!r}")
+        hand = np.asarray(hand_position_m, dtype=float).reshape(3)
+        future_times = float(time_s) + preview_time_s * np.arange(1, int(preview_count) + 1, dtype=float)
+        targets = trajectory.compute_targets(future_times)
+        visible = self.contains_points(hand, targets.position_m)
+        future_targets: list[HandTarget | None] = []
+        for index in range(len(targets)):
+            if visible[index]:
+                position = self._noisy(targets.position_m[index])
+                future_targets.append(HandTarget(position, targets.approach[index].copy()))
+            else:
+                future_targets.append(None)
+        for identifier, primitive in world.compute_identified_obstacles(time_s):
+            if self.intersects(hand, primitive):
+                if self.noise_std_m > 0.0:
+                    primitive = translate_primitive(primitive, self.rng.normal(0.0, self.noise_std_m, size=3))
+                self.memory[identifier] = primitive
+        order = {identifier: rank for rank, identifier in enumerate(world.all_ids)}
+        ids = tuple(sorted(self.memory, key=lambda identifier: order.get(identifier, len(order))))
+        return Measurement(
+            time_s=float(time_s),
+            future_times_s=future_times,
+            future_targets=future_targets,
+            seen_obstacles=tuple(self.memory[identifier] for identifier in ids),
+            seen_obstacle_ids=ids,
+        )

@@ -1,0 +1,355 @@
+"""One episode in-process: camera → planner → controller → simulator, in lockstep sim time.
+
+The ROS 2 nodes run the same steps, one per process, in the same order and with the same seeds;
+both pass measurements through :mod:`avoidman_ros.core.encoding`, so an episode through the node
+graph reproduces this loop's numbers.
+
+Order within step k (time t_k = k·h):
+    1. the camera measures at the hand position of q_k (future targets r_d(t_k + i·t̂), obstacles seen);
+    2. the planner advances its GA one period and chooses the reachable sequence q_d(t_i*);
+    3. the controller computes q̇ from q_k, its history, r_d(t_k), ṙ_d(t_k) and the plan;
+    4. the simulator integrates q̇ over h and checks collisions at t_{k+1};
+    5. the metrics sample the actual arm at t_{k+1} against the true world.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avoidman_ros.core import encoding
+from avoidman_ros.core.amsip import AmsipEvaluator
+from avoidman_ros.core.camera import CameraWindow, Measurement
+from avoidman_ros.core.controllers import (
+    CONTROLLER_MODES,
+    ControllerInput,
+    ControllerOutput,
+    ControllerParameters,
+    RedundancyController,
+    make_controller,
+)
+from avoidman_ros.core.metrics import EpisodeMetrics, StepSample
+from avoidman_ros.core.planner import (
+    GeneticAlgorithmSettings,
+    ImaginaryManipulatorPlanner,
+    PathPlanner,
+    PlannedPath,
+    PlannerOutput,
+    build_amsip_evaluator,
+)
+from avoidman_ros.core.potential import FirasPotential
+from avoidman_ros.core.robot import Robot, TaskKind
+from avoidman_ros.core.scenario import Scenario
+from avoidman_ros.core.simulator import KinematicSimulator, StepResult
+
+#: Modes whose controller consumes imaginary manipulators from the on-line planner.
+PLANNER_MODES = ("single_preview", "multi_preview", "predictive1", "predictive2")
+#: How many past samples the controller keeps (2nd-order prediction needs 2·m).
+HISTORY_LENGTH = 64
+
+
+def build_controller_parameters(scenario: Scenario, mode: str) -> ControllerParameters:
+    """Controller parameters of ``mode``: the scenario's settings for it plus the run's step."""
+    settings = scenario.modes[mode]
+    return ControllerParameters(
+        task_gain=settings.kp,
+        redundancy_gain=settings.kv,
+        preview_time_s=settings.preview_time_s,
+        preview_count=settings.preview_count,
+        preview_weights=tuple(settings.weights),
+        step_s=scenario.simulation.step_s,
+        damping_max=settings.damping,
+        redundancy_joints=tuple(settings.redundancy_joints),
+        potential_gain=scenario.potential.gain,
+        influence_distance_m=scenario.potential.influence_distance_m,
+        prediction_difference_steps=getattr(settings, "prediction_difference_steps", 1),
+    )
+
+
+def build_firas(scenario: Scenario) -> FirasPotential:
+    """The scenario's potential spaces (000 eq.22)."""
+    return FirasPotential(scenario.potential.gain, scenario.potential.influence_distance_m)
+
+
+def build_planner(scenario: Scenario, robot: Robot, mode: str, seed: int) -> ImaginaryManipulatorPlanner:
+    """The on-line imaginary-manipulator planner for a mode's preview settings."""
+    settings = scenario.modes[mode]
+    planner = scenario.planner
+    bound_width = 2.0 * np.pi  # both parametrisations are angles over [-pi, pi]
+    ga = GeneticAlgorithmSettings(
+        population_size=planner.population_size,
+        mutation_rate=planner.mutation_rate,
+        mutation_scale=planner.mutation_scale / bound_width,
+        crossover_rate=planner.crossover_rate,
+        niche_radius=planner.niche_radius,
+        peak_count=planner.peak_count,
+    )
+    return ImaginaryManipulatorPlanner(
+        robot,
+        parametrization=scenario.build_redundancy(robot),
+        firas=build_firas(scenario),
+        settings=ga,
+        preview_count=settings.preview_count,
+        preview_time_s=settings.preview_time_s,
+        seed=seed + planner.seed_offset,
+        generations_per_period=planner.generations_per_period,
+    )
+
+
+def compute_offline_path(scenario: Scenario, robot: Robot) -> PlannedPath:
+    """Path planning baseline (p = ∞): whole trajectory and world known before the start."""
+    planner = PathPlanner(robot, parametrization=scenario.build_redundancy(robot), firas=build_firas(scenario))
+    times = planner.compute_sample_times(0.0, scenario.simulation.duration_s)
+    targets = [encoding.round_trip_target(scenario.trajectory.compute_target(float(t))) for t in times]
+    return planner.compute_path(times, targets, scenario.world.compute_obstacles, scenario.initial_q_rad)
+
+
+def round_trip_measurement(measurement: Measurement) -> Measurement:
+    """The measurement as the planner node receives it (module docstring of core/encoding.py)."""
+    return Measurement(
+        time_s=measurement.time_s,
+        future_times_s=measurement.future_times_s,
+        future_targets=[None if t is None else encoding.round_trip_target(t) for t in measurement.future_targets],
+        seen_obstacles=tuple(encoding.round_trip_primitive(p) for p in measurement.seen_obstacles),
+        seen_obstacle_ids=measurement.seen_obstacle_ids,
+    )
+
+
+class TruthMonitor:
+    """Measures the actual arm against the true world after each step (for metrics, not control).
+
+    Attributes:
+        robot: The manipulator.
+        scenario: Its scenario (true world, trajectory, potential spaces).
+    """
+
+    def __init__(self, scenario: Scenario, robot: Robot) -> None:
+        self.robot: Robot = robot
+        self.scenario: Scenario = scenario
+        self._firas = build_firas(scenario)
+        self._evaluator: AmsipEvaluator | None = None
+        self._obstacles: tuple = ()
+
+    def _evaluator_for(self, obstacles: tuple) -> AmsipEvaluator:
+        # The world returns the same primitive objects while nothing moves; rebuild only on change.
+        if self._evaluator is None or len(obstacles) != len(self._obstacles) or any(
+            a is not b for a, b in zip(obstacles, self._obstacles)
+        ):
+            self._evaluator = build_amsip_evaluator(self.robot, obstacles, self._firas, self.robot.link_radius_m, None, None)
+            self._obstacles = obstacles
+        return self._evaluator
+
+    def compute_sample(self, step: StepResult) -> StepSample:
+        """The sample of the arm after ``step``."""
+        time_s = step.time_s
+        obstacles = tuple(self.scenario.world.compute_obstacles(time_s))
+        result = self._evaluator_for(obstacles).compute_batch(step.q[None])
+        position, rotation = self.robot.compute_hand_pose(step.q)
+        target = self.scenario.trajectory.compute_target(time_s)
+        if self.robot.task_kind is TaskKind.PLANAR_POSITION:
+            tracking = float(np.linalg.norm(target.position_m[:2] - position[:2]))
+            approach_error = 0.0
+        else:
+            tracking = float(np.linalg.norm(target.position_m - position))
+            cosine = float(np.clip(rotation[:, 2] @ target.approach, -1.0, 1.0))
+            approach_error = float(np.arccos(cosine))
+        per_link = result.clearances.minimum_per_link()[0]
+        collided = tuple(int(link) for link, value in zip(result.clearances.link_indices, per_link) if value <= 0.0)
+        return StepSample(
+            time_s=time_s,
+            amsip=float(result.amsip[0]),
+            manipulability=float(result.manipulability[0]),
+            link_clearances_m=per_link,
+            tracking_error_m=tracking,
+            approach_error_rad=approach_error,
+            collided_links=collided,
+            joint_limit_hits=int(np.count_nonzero(step.joint_limited)),
+            speed_limit_hits=int(np.count_nonzero(step.speed_limited)),
+        )
+
+
+@dataclass
+class EpisodeTrace:
+    """Time series of an episode, for plots and for comparing runners.
+
+    Attributes:
+        times_s: t_{k+1} of each step.
+        configurations: q after each step, (K, n).
+        commands: q̇ commanded at each step, (K, n).
+        plans: The planner output of each step (None in modes without planner).
+        predictions: q̂(t_i*) of each step (predictive modes), else None.
+    """
+
+    times_s: list[float] = field(default_factory=list)
+    configurations: list[np.ndarray] = field(default_factory=list)
+    commands: list[np.ndarray] = field(default_factory=list)
+    plans: list[PlannerOutput | None] = field(default_factory=list)
+    predictions: list[np.ndarray | None] = field(default_factory=list)
+
+
+@dataclass
+class EpisodeResult:
+    """Outcome of :func:`run_episode`.
+
+    Attributes:
+        summary: The summary dict (metrics.SUMMARY_KEYS and details).
+        metrics: Per-step samples.
+        trace: Time series.
+        path: The offline path in path-planning mode.
+    """
+
+    summary: dict
+    metrics: EpisodeMetrics
+    trace: EpisodeTrace
+    path: PlannedPath | None
+
+
+class MeasurementStage:
+    """Step 1, the camera_window node's work: measure at the hand of q.
+
+    Attributes:
+        camera: The camera window (fresh memory, noise seeded with the run seed).
+        preview_time_s: t̂ of the mode.
+        preview_count: p of the mode.
+    """
+
+    def __init__(self, scenario: Scenario, robot: Robot, parameters: ControllerParameters, seed: int) -> None:
+        self._scenario = scenario
+        self._robot = robot
+        self.camera: CameraWindow = scenario.build_camera(seed)
+        self.preview_time_s: float = parameters.preview_time_s
+        self.preview_count: int = parameters.preview_count
+
+    def compute(self, time_s: float, q: np.ndarray) -> Measurement:
+        """The measurement at t as the planner node receives it."""
+        position, _ = self._robot.compute_hand_pose(q)
+        measurement = self.camera.compute_measurement(
+            time_s, position, self._scenario.trajectory, self._scenario.world, self.preview_time_s, self.preview_count
+        )
+        return round_trip_measurement(measurement)
+
+
+class PlanningStage:
+    """Step 2, the planner node's work: one GA period (nothing in modes without on-line planner).
+
+    Attributes:
+        planner: The imaginary-manipulator planner, or None.
+    """
+
+    def __init__(self, scenario: Scenario, robot: Robot, mode: str, seed: int) -> None:
+        self.planner: ImaginaryManipulatorPlanner | None = (
+            build_planner(scenario, robot, mode, seed) if mode in PLANNER_MODES else None
+        )
+
+    def compute(self, time_s: float, q: np.ndarray, measurement: Measurement) -> PlannerOutput | None:
+        """The plan at t."""
+        if self.planner is None:
+            return None
+        return self.planner.compute_plan(time_s, q, measurement.future_targets, measurement.seen_obstacles)
+
+
+class ControlStage:
+    """Step 3, the controller node's work: the joint velocity command.
+
+    Attributes:
+        path: Offline path (path_planning mode, computed before the start) or None.
+        controller: The redundancy controller.
+        history: Past joint samples q(t−h), q(t−2h), ..., most recent first.
+    """
+
+    def __init__(self, scenario: Scenario, robot: Robot, mode: str, parameters: ControllerParameters) -> None:
+        self._scenario = scenario
+        self._robot = robot
+        self.path: PlannedPath | None = compute_offline_path(scenario, robot) if mode == "path_planning" else None
+        self.controller: RedundancyController = make_controller(mode, robot, parameters, path=self.path)
+        self.history: list[np.ndarray] = []
+
+    def compute(self, time_s: float, q: np.ndarray, plan: PlannerOutput | None, seen_obstacles: tuple) -> ControllerOutput:
+        """q̇ at t; the primary task r_d(t), ṙ_d(t) is given (000 eq.1)."""
+        target = encoding.round_trip_target(self._scenario.trajectory.compute_target(time_s))
+        velocity = self._scenario.trajectory.compute_task_velocity(time_s, self._robot.task_kind)
+        history = np.array(self.history) if self.history else np.zeros((0, self._robot.nq))
+        output = self.controller.compute_command(ControllerInput(time_s, q, history, target, velocity, plan, seen_obstacles))
+        self.history.insert(0, np.array(q, dtype=float))
+        del self.history[HISTORY_LENGTH:]
+        return output
+
+
+class SimulationStage:
+    """Steps 4–5, the simulator node's work: integrate over h, then measure the truth.
+
+    Attributes:
+        simulator: The kinematic simulator over the true world.
+        monitor: Truth measurements for the metrics.
+        step_count: Steps of the episode.
+    """
+
+    def __init__(self, scenario: Scenario, robot: Robot) -> None:
+        self.simulator: KinematicSimulator = KinematicSimulator(
+            robot,
+            step_s=scenario.simulation.step_s,
+            actuator_time_constant_s=scenario.simulation.actuator_time_constant_s,
+            world=scenario.world,
+        )
+        self.simulator.reset(np.array(scenario.initial_q_rad, dtype=float))
+        self.monitor: TruthMonitor = TruthMonitor(scenario, robot)
+        self.step_count: int = int(round(scenario.simulation.duration_s / scenario.simulation.step_s))
+
+    def step(self, command: np.ndarray) -> tuple[StepResult, StepSample]:
+        """Integrate one step and sample the arm."""
+        step = self.simulator.step(command)
+        return step, self.monitor.compute_sample(step)
+
+
+def run_episode(
+    scenario: Scenario,
+    mode: str,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+    stop_on_collision: bool = False,
+) -> EpisodeResult:
+    """Run one episode at full speed, no ROS.
+
+    Args:
+        scenario: The scenario.
+        mode: One of :data:`~avoidman_ros.core.controllers.CONTROLLER_MODES`.
+        seed: Seeds the planner's GA and the camera noise.
+        progress: Called as ``progress(step, total)`` after each step.
+        stop_on_collision: End the episode at the first collision (``completed`` is then False).
+    """
+    if mode not in CONTROLLER_MODES:
+        raise ValueError(f"unknown mode '{mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
+    started = time.perf_counter()
+    robot = scenario.build_robot()
+    parameters = build_controller_parameters(scenario, mode)
+    measuring = MeasurementStage(scenario, robot, parameters, seed)
+    planning = PlanningStage(scenario, robot, mode, seed)
+    control = ControlStage(scenario, robot, mode, parameters)
+    simulation = SimulationStage(scenario, robot)
+    metrics = EpisodeMetrics(scenario.name, mode, int(seed))
+    trace = EpisodeTrace()
+    completed = True
+    h = scenario.simulation.step_s
+    for k in range(simulation.step_count):
+        time_s = encoding.step_time_s(k, h)
+        q = simulation.simulator.q.copy()
+        measurement = measuring.compute(time_s, q)
+        plan = planning.compute(time_s, q, measurement)
+        output = control.compute(time_s, q, plan, measurement.seen_obstacles)
+        step, sample = simulation.step(output.joint_velocity)
+        metrics.add(sample)
+        trace.times_s.append(step.time_s)
+        trace.configurations.append(step.q.copy())
+        trace.commands.append(output.joint_velocity.copy())
+        trace.plans.append(plan)
+        trace.predictions.append(output.predictions)
+        if progress is not None:
+            progress(k + 1, simulation.step_count)
+        if stop_on_collision and sample.collided_links:
+            completed = False
+            break
+    summary = metrics.compute_summary(completed, time.perf_counter() - started)
+    return EpisodeResult(summary, metrics, trace, control.path)

@@ -1,0 +1,423 @@
+"""Desired hand trajectory r_d(t): a chain of straight, circular and dwell segments.
+
+The seeds give their hand paths as straight parts with durations (000 §VII: A→B→…→F, five
+0.75 m parts in 50 s) or as straight / curved paths of 20 s (001/002 §VI). Both are a piecewise
+path parametrised by time; here each segment moves at **constant speed** along its own geometry
+(a line at constant velocity, an arc at constant angular rate), so the speed is
+length / duration per segment and the velocity steps at segment boundaries. The preview
+controllers only need r_d at sampled future times and ṙ_d now, and the task feedback
+``ṙ_d + K_p (r_d − r)`` absorbs those steps.
+
+Time convention: the trajectory starts at t = 0 and ends at ``duration_s``. Before 0 the target is
+the start point, after the end it is the end point; the velocity is zero there, and also at
+exactly ``t = duration_s`` (the hand has arrived). At a boundary between two segments the later
+segment is used (half-open intervals ``[t_k, t_{k+1})``).
+
+Approach direction (PA10 5-D task, ALGORITHMS §7): a unit vector, constant over each segment —
+the trajectory's default or the segment's own. The approach rows of the task velocity are
+therefore zero. A change of approach between segments is a step, which the task feedback then
+tracks; planar tasks ignore it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence, Union
+
+import numpy as np
+
+from avoidman_ros.core.robot import HandTarget, TaskKind
+
+#: Consecutive segments must join within this distance (m); arcs are built from cos/sin, so the
+#: end point of an arc is exact only to rounding.
+CONTINUITY_TOLERANCE_M = 1e-6
+
+#: Default approach: the world +z axis (the planar HandTarget convention).
+DEFAULT_APPROACH = (0.0, 0.0, 1.0)
+
+
+def _vector3(value: Sequence[float], name: str) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    if array.shape != (3,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {np.asarray(value).tolist()}")
+    array.setflags(write=False)
+    return array
+
+
+def _unit3(value: Sequence[float], name: str) -> np.ndarray:
+    array = np.array(_vector3(value, name))
+    norm = float(np.linalg.norm(array))
+    if norm < 1e-12:
+        raise ValueError(f"{name} must be a non-zero vector, got {array.tolist()}")
+    array = array / norm
+    array.setflags(write=False)
+    return array
+
+
+def _duration(value: float, name: str = "duration_s") -> float:
+    number = float(value)
+    if not np.isfinite(number) or number <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return number
+
+
+@dataclass(frozen=True, eq=False)
+class LineSegment:
+    """Straight segment traversed at constant velocity.
+
+    Attributes:
+        start_m: Start point, shape (3,), m.
+        end_m: End point, shape (3,), m.
+        duration_s: Time to traverse it, s (> 0).
+        approach: Tool approach on this segment, unit (3,), or None for the trajectory default.
+    """
+
+    start_m: np.ndarray
+    end_m: np.ndarray
+    duration_s: float
+    approach: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start_m", _vector3(self.start_m, "line start_m"))
+        object.__setattr__(self, "end_m", _vector3(self.end_m, "line end_m"))
+        object.__setattr__(self, "duration_s", _duration(self.duration_s, "line duration_s"))
+        if self.approach is not None:
+            object.__setattr__(self, "approach", _unit3(self.approach, "line approach"))
+
+    @property
+    def length_m(self) -> float:
+        """Path length, m."""
+        return float(np.linalg.norm(self.end_m - self.start_m))
+
+    def compute_positions(self, local_times_s: np.ndarray) -> np.ndarray:
+        """Positions at times since the segment start (clipped to [0, duration]), (B, 3) m."""
+        fraction = np.clip(local_times_s / self.duration_s, 0.0, 1.0)[:, None]
+        return self.start_m + fraction * (self.end_m - self.start_m)
+
+    def compute_velocities(self, local_times_s: np.ndarray) -> np.ndarray:
+        """Velocities (constant), (B, 3) m/s."""
+        velocity = (self.end_m - self.start_m) / self.duration_s
+        return np.broadcast_to(velocity, (local_times_s.shape[0], 3)).copy()
+
+
+@dataclass(frozen=True, eq=False)
+class ArcSegment:
+    r"""Circular arc traversed at constant angular rate.
+
+    The circle lies in the plane through ``center_m`` perpendicular to ``normal``. Its in-plane
+    frame is :math:`u_0` = ``reference_axis`` projected on that plane and normalised, and
+    :math:`v_0 = n \times u_0`; the point at angle θ is
+
+    .. math:: p(\theta) = c + R(\cos\theta\, u_0 + \sin\theta\, v_0),
+
+    so θ = 0 lies along the reference axis and θ grows counter-clockwise seen from the tip of
+    ``normal`` (right-hand rule about n). θ runs linearly from ``start_angle_rad`` to
+    ``end_angle_rad`` (either direction; |Δθ| may exceed 2π). For an arc in the xy plane with
+    normal +z and reference +x, θ is the usual polar angle.
+
+    Attributes:
+        center_m: Circle centre, (3,) m.
+        radius_m: Radius, m (> 0).
+        start_angle_rad: θ at the segment start, rad.
+        end_angle_rad: θ at the segment end, rad (≠ start).
+        normal: Plane normal, unit (3,) (normalised on construction).
+        duration_s: Time to traverse it, s (> 0).
+        reference_axis: Direction of θ = 0 before projection, (3,); must not be parallel to the
+            normal. Default world +x.
+        approach: Tool approach on this segment, unit (3,), or None for the trajectory default.
+        u0: In-plane unit vector of θ = 0, (3,) (derived).
+        v0: In-plane unit vector of θ = π/2, (3,) (derived).
+    """
+
+    center_m: np.ndarray
+    radius_m: float
+    start_angle_rad: float
+    end_angle_rad: float
+    normal: np.ndarray
+    duration_s: float
+    reference_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    approach: np.ndarray | None = None
+    u0: np.ndarray = field(init=False, repr=False)
+    v0: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center_m", _vector3(self.center_m, "arc center_m"))
+        radius = float(self.radius_m)
+        if not np.isfinite(radius) or radius <= 0.0:
+            raise ValueError(f"arc radius_m must be a finite number > 0, got {self.radius_m!r}")
+        object.__setattr__(self, "radius_m", radius)
+        start, end = float(self.start_angle_rad), float(self.end_angle_rad)
+        if not (np.isfinite(start) and np.isfinite(end)) or start == end:
+            raise ValueError(f"arc angles must be finite and differ, got {start!r} and {end!r}")
+        object.__setattr__(self, "start_angle_rad", start)
+        object.__setattr__(self, "end_angle_rad", end)
+        normal = _unit3(self.normal, "arc normal")
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(self, "duration_s", _duration(self.duration_s, "arc duration_s"))
+        reference = np.array(_vector3(self.reference_axis, "arc reference_axis"))
+        in_plane = reference - float(reference @ normal) * normal
+        norm = float(np.linalg.norm(in_plane))
+        if norm < 1e-9 * max(float(np.linalg.norm(reference)), 1e-300):
+            raise ValueError(
+                f"arc reference_axis {reference.tolist()} is parallel to the normal {normal.tolist()}"
+            )
+        u0 = in_plane / norm
+        v0 = np.cross(normal, u0)
+        u0.setflags(write=False)
+        v0.setflags(write=False)
+        reference.setflags(write=False)
+        object.__setattr__(self, "reference_axis", reference)
+        object.__setattr__(self, "u0", u0)
+        object.__setattr__(self, "v0", v0)
+        if self.approach is not None:
+            object.__setattr__(self, "approach", _unit3(self.approach, "arc approach"))
+
+    @property
+    def angular_rate_rad_s(self) -> float:
+        """dθ/dt, rad/s (negative for a clockwise arc)."""
+        return (self.end_angle_rad - self.start_angle_rad) / self.duration_s
+
+    @property
+    def length_m(self) -> float:
+        """Path length R |Δθ|, m."""
+        return self.radius_m * abs(self.end_angle_rad - self.start_angle_rad)
+
+    @property
+    def start_m(self) -> np.ndarray:
+        """Start point, (3,) m."""
+        return self.compute_positions(np.zeros(1))[0]
+
+    @property
+    def end_m(self) -> np.ndarray:
+        """End point, (3,) m."""
+        return self.compute_positions(np.array([self.duration_s]))[0]
+
+    def _angles(self, local_times_s: np.ndarray) -> np.ndarray:
+        local = np.clip(local_times_s, 0.0, self.duration_s)
+        return self.start_angle_rad + self.angular_rate_rad_s * local
+
+    def compute_positions(self, local_times_s: np.ndarray) -> np.ndarray:
+        """Positions at times since the segment start (clipped to [0, duration]), (B, 3) m."""
+        theta = self._angles(local_times_s)[:, None]
+        return self.center_m + self.radius_m * (np.cos(theta) * self.u0 + np.sin(theta) * self.v0)
+
+    def compute_velocities(self, local_times_s: np.ndarray) -> np.ndarray:
+        """Velocities R θ̇ (−sin θ u0 + cos θ v0), (B, 3) m/s; speed R |θ̇| is constant."""
+        theta = self._angles(local_times_s)[:, None]
+        return (self.radius_m * self.angular_rate_rad_s) * (
+            -np.sin(theta) * self.u0 + np.cos(theta) * self.v0
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class DwellSegment:
+    """The hand holds still for a while (at the end of the previous segment, or the start of the
+    next one when the dwell comes first).
+
+    Attributes:
+        duration_s: Dwell time, s (> 0).
+        approach: Tool approach while dwelling, unit (3,), or None for the trajectory default.
+    """
+
+    duration_s: float
+    approach: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration_s", _duration(self.duration_s, "dwell duration_s"))
+        if self.approach is not None:
+            object.__setattr__(self, "approach", _unit3(self.approach, "dwell approach"))
+
+    @property
+    def length_m(self) -> float:
+        """Path length (0), m."""
+        return 0.0
+
+
+Segment = Union[LineSegment, ArcSegment, DwellSegment]
+
+
+@dataclass(frozen=True)
+class _HoldSegment:
+    """A dwell resolved to its position (internal)."""
+
+    position_m: np.ndarray
+    duration_s: float
+
+    def compute_positions(self, local_times_s: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.position_m, (local_times_s.shape[0], 3)).copy()
+
+    def compute_velocities(self, local_times_s: np.ndarray) -> np.ndarray:
+        return np.zeros((local_times_s.shape[0], 3))
+
+
+@dataclass(frozen=True, eq=False)
+class HandTargetBatch:
+    """Desired hand task values at B times.
+
+    Attributes:
+        times_s: The query times, (B,) s.
+        position_m: Desired positions, (B, 3) m.
+        approach: Desired approach directions, unit (B, 3).
+    """
+
+    times_s: np.ndarray
+    position_m: np.ndarray
+    approach: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.times_s.shape[0])
+
+    def __getitem__(self, index: int) -> HandTarget:
+        return HandTarget(self.position_m[index].copy(), self.approach[index].copy())
+
+
+class HandTrajectory:
+    """A continuous chain of segments starting at t = 0 (see the module docstring).
+
+    Attributes:
+        segments: The segments as given.
+        approach: Default tool approach, unit (3,).
+        start_times_s: Start time of each segment, (S,) s.
+        end_times_s: End time of each segment, (S,) s.
+        duration_s: Total duration, s.
+        length_m: Total path length, m.
+    """
+
+    def __init__(self, segments: Sequence[Segment], approach: Sequence[float] = DEFAULT_APPROACH) -> None:
+        """Build and check the chain.
+
+        Args:
+            segments: At least one segment; not only dwells (a dwell needs a position).
+            approach: Default tool approach (normalised), used where a segment has none.
+
+        Raises:
+            ValueError: No segments, only dwells, or a segment that does not start where the
+                previous one ended (within :data:`CONTINUITY_TOLERANCE_M`).
+        """
+        self.segments: tuple[Segment, ...] = tuple(segments)
+        if not self.segments:
+            raise ValueError("a trajectory needs at least one segment")
+        for index, segment in enumerate(self.segments):
+            if not isinstance(segment, (LineSegment, ArcSegment, DwellSegment)):
+                raise ValueError(f"segments[{index}] is not a segment: {type(segment).__name__}")
+        self.approach: np.ndarray = _unit3(approach, "trajectory approach")
+        moving = [s for s in self.segments if not isinstance(s, DwellSegment)]
+        if not moving:
+            raise ValueError("a trajectory of dwells only has no position; add a line or an arc")
+        previous_end: np.ndarray | None = None
+        for index, segment in enumerate(self.segments):
+            if isinstance(segment, DwellSegment):
+                continue
+            if previous_end is not None:
+                gap = float(np.linalg.norm(segment.start_m - previous_end))
+                if gap > CONTINUITY_TOLERANCE_M:
+                    raise ValueError(
+                        f"segments[{index}] starts at {np.round(segment.start_m, 9).tolist()} but the "
+                        f"previous segment ends at {np.round(previous_end, 9).tolist()} ({gap:.3g} m apart)"
+                    )
+            previous_end = segment.end_m
+        # Resolve dwells to fixed positions: the previous end, or the first start for leading dwells.
+        resolved = []
+        hold = moving[0].start_m
+        for segment in self.segments:
+            if isinstance(segment, DwellSegment):
+                resolved.append(_HoldSegment(np.array(hold), segment.duration_s))
+            else:
+                resolved.append(segment)
+                hold = segment.end_m
+        self._resolved: tuple = tuple(resolved)
+        durations = np.array([segment.duration_s for segment in self.segments])
+        self.end_times_s: np.ndarray = np.cumsum(durations)
+        self.start_times_s: np.ndarray = self.end_times_s - durations
+        self.duration_s: float = float(self.end_times_s[-1])
+        self.length_m: float = float(sum(segment.length_m for segment in self.segments))
+        self._approaches: np.ndarray = np.array(
+            [self.approach if s.approach is None else s.approach for s in self.segments]
+        )
+        self._start_position: np.ndarray = self._resolved[0].compute_positions(np.zeros(1))[0]
+        last = self._resolved[-1]
+        self._end_position: np.ndarray = last.compute_positions(np.array([last.duration_s]))[0]
+
+    # -- queries -----------------------------------------------------------------------------
+
+    @property
+    def start_target(self) -> HandTarget:
+        """r_d(0)."""
+        return self.compute_target(0.0)
+
+    @property
+    def end_target(self) -> HandTarget:
+        """r_d(duration_s)."""
+        return self.compute_target(self.duration_s)
+
+    def _segment_indices(self, times_s: np.ndarray) -> np.ndarray:
+        # Half-open [t_k, t_{k+1}); times at or after the end fall in the last segment (clipped).
+        indices = np.searchsorted(self.end_times_s, times_s, side="right")
+        return np.clip(indices, 0, len(self.segments) - 1)
+
+    def _as_times(self, times_s: np.ndarray | Sequence[float]) -> np.ndarray:
+        times = np.asarray(times_s, dtype=float)
+        if times.ndim != 1:
+            raise ValueError(f"times_s must have shape (B,), got {times.shape}")
+        if not np.all(np.isfinite(times)):
+            raise ValueError("times_s must be finite")
+        return times
+
+    def compute_positions(self, times_s: np.ndarray | Sequence[float]) -> np.ndarray:
+        """r_d position at B times, clamped to the ends outside [0, duration], (B, 3) m."""
+        times = self._as_times(times_s)
+        clamped = np.clip(times, 0.0, self.duration_s)
+        indices = self._segment_indices(clamped)
+        positions = np.empty((times.shape[0], 3))
+        for k in np.unique(indices):
+            rows = indices == k
+            positions[rows] = self._resolved[k].compute_positions(clamped[rows] - self.start_times_s[k])
+        return positions
+
+    def compute_velocities(self, times_s: np.ndarray | Sequence[float]) -> np.ndarray:
+        """Linear velocity ṙ_d at B times, zero for t < 0 and t ≥ duration, (B, 3) m/s."""
+        times = self._as_times(times_s)
+        indices = self._segment_indices(times)
+        velocities = np.zeros((times.shape[0], 3))
+        active = (times >= 0.0) & (times < self.duration_s)
+        for k in np.unique(indices[active]):
+            rows = active & (indices == k)
+            velocities[rows] = self._resolved[k].compute_velocities(times[rows] - self.start_times_s[k])
+        return velocities
+
+    def compute_targets(self, times_s: np.ndarray | Sequence[float]) -> HandTargetBatch:
+        """r_d at B times (the batched path; :meth:`compute_target` is its B = 1 view).
+
+        Args:
+            times_s: Query times, (B,) s; clamped to [0, duration].
+
+        Returns:
+            Positions (B, 3) m and approaches (B, 3).
+        """
+        times = self._as_times(times_s)
+        indices = self._segment_indices(np.clip(times, 0.0, self.duration_s))
+        return HandTargetBatch(times.copy(), self.compute_positions(times), self._approaches[indices].copy())
+
+    def compute_target(self, time_s: float) -> HandTarget:
+        """r_d(t) as a :class:`~avoidman_ros.core.robot.HandTarget`."""
+        return self.compute_targets(np.array([float(time_s)]))[0]
+
+    def compute_task_velocities(self, times_s: np.ndarray | Sequence[float], task_kind: TaskKind) -> np.ndarray:
+        """Task velocity ṙ_d at B times in the rows of the task Jacobian, (B, m).
+
+        Planar: (ẋ, ẏ). PA10 5-D: linear velocity (3) then the two approach-rate rows
+        (x_toolᵀω, y_toolᵀω), which are zero because the approach is constant on every segment.
+        """
+        linear = self.compute_velocities(times_s)
+        if task_kind is TaskKind.PLANAR_POSITION:
+            return linear[:, 0:2]
+        return np.concatenate([linear, np.zeros((linear.shape[0], 2))], axis=1)
+
+    def compute_task_velocity(self, time_s: float, task_kind: TaskKind) -> np.ndarray:
+        """ṙ_d(t), (m,): the B = 1 view of :meth:`compute_task_velocities`."""
+        return self.compute_task_velocities(np.array([float(time_s)]), task_kind)[0]
+
+    def compute_segment_index(self, time_s: float) -> int:
+        """Index of the segment active at t (clamped to the first / last)."""
+        clamped = min(max(float(time_s), 0.0), self.duration_s)
+        return int(self._segment_indices(np.array([clamped]))[0])

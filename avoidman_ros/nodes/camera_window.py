@@ -1,0 +1,128 @@
+"""``camera_window`` node: the hand-mounted camera's view (000 Fig.1, 002 Fig.1).
+
+Subscribes ``/joint_states``; for each new state publishes what the window around the hand shows:
+the desired hand pose now and at the visible future times (``/camera/targets``, nav_msgs/Path),
+every obstacle primitive seen so far (``/camera/obstacles``, visualization_msgs/MarkerArray) and
+the window itself (``/camera/window``). Thin wrapper of
+:class:`avoidman_ros.core.episode.MeasurementStage`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from avoidman_ros.ros_environment import ensure_ament_prefix_path
+
+ensure_ament_prefix_path()
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from geometry_msgs.msg import Point, Vector3  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import ColorRGBA  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from avoidman_ros.core import encoding  # noqa: E402
+from avoidman_ros.core.episode import MeasurementStage, build_controller_parameters  # noqa: E402
+from avoidman_ros.nodes import graph, messages  # noqa: E402
+
+
+class CameraWindowNode(Node):
+    """Publishes the camera measurement answering each joint state."""
+
+    def __init__(self) -> None:
+        super().__init__("camera_window")
+        self.settings = graph.ScenarioParameters(self)
+        scenario = self.settings.scenario
+        self.robot = scenario.build_robot()
+        self.parameters = build_controller_parameters(scenario, self.settings.mode)
+        self.stage = MeasurementStage(scenario, self.robot, self.parameters, self.settings.seed)
+        self.targets_publisher = self.create_publisher(Path, graph.CAMERA_TARGETS, graph.SENSOR_QOS)
+        self.obstacles_publisher = self.create_publisher(MarkerArray, graph.CAMERA_OBSTACLES, graph.SENSOR_QOS)
+        self.window_publisher = self.create_publisher(MarkerArray, graph.CAMERA_WINDOW, graph.SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
+        self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
+        self.readiness = graph.Readiness(
+            self,
+            {
+                graph.CAMERA_TARGETS: self.targets_publisher,
+                graph.CAMERA_OBSTACLES: self.obstacles_publisher,
+                graph.CAMERA_WINDOW: self.window_publisher,
+                graph.DIAGNOSTICS: self.diagnostics_publisher,
+            },
+        )
+        self._last_stamp_ns: int | None = None
+        self._cached: tuple[Path, MarkerArray, MarkerArray] | None = None
+
+    def on_joint_state(self, message: JointState) -> None:
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        if stamp_ns == self._last_stamp_ns and self._cached is not None:
+            for publisher, cached in zip((self.targets_publisher, self.obstacles_publisher, self.window_publisher), self._cached):
+                publisher.publish(cached)
+            return
+        started = time.perf_counter()
+        time_s = stamp_ns * 1e-9
+        q = np.array(message.position, dtype=float)
+        measurement = self.stage.compute(time_s, q)
+        current = encoding.round_trip_target(self.settings.scenario.trajectory.compute_target(time_s))
+        future_ns = [encoding.time_to_nanoseconds(t) for t in measurement.future_times_s]
+        path = messages.target_path(stamp_ns, current, future_ns, measurement.future_targets)
+        obstacles = messages.obstacle_markers(stamp_ns, measurement.seen_obstacles)
+        hand, _ = self.robot.compute_hand_pose(q)
+        window = self._window_markers(stamp_ns, self.stage.camera.compute_center(hand))
+        self._last_stamp_ns, self._cached = stamp_ns, (path, obstacles, window)
+        self.targets_publisher.publish(path)
+        self.obstacles_publisher.publish(obstacles)
+        self.window_publisher.publish(window)
+        self._publish_diagnostics(stamp_ns, time.perf_counter() - started, measurement.visible_count, len(measurement.seen_obstacles))
+
+    def _window_markers(self, stamp_ns: int, center: np.ndarray) -> MarkerArray:
+        camera = self.stage.camera
+        marker = Marker(header=messages.header(stamp_ns), ns="camera_window", id=0, action=Marker.ADD)
+        marker.pose.position = Point(x=float(center[0]), y=float(center[1]), z=float(center[2]))
+        marker.pose.orientation.w = 1.0
+        if camera.shape == "box":
+            marker.type = Marker.CUBE
+            extents = 2.0 * camera.half_extents_m
+        else:
+            marker.type = Marker.SPHERE
+            extents = np.full(3, 2.0 * camera.radius_m)
+        marker.scale = Vector3(x=float(extents[0]), y=float(extents[1]), z=float(extents[2]))
+        marker.color = ColorRGBA(r=0.2, g=0.6, b=1.0, a=0.15)
+        return MarkerArray(markers=[marker])
+
+    def _publish_diagnostics(self, stamp_ns: int, compute_s: float, visible: int, seen: int) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="camera_window", hardware_id="avoidman")
+        status.values = [
+            KeyValue(key="compute_time_us", value=f"{compute_s * 1e6:.1f}"),
+            KeyValue(key="visible_future_targets", value=str(visible)),
+            KeyValue(key="seen_obstacles", value=str(seen)),
+        ]
+        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = CameraWindowNode()
+    except graph.NodeConfigurationError as error:
+        print(f"camera_window: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""Shared pieces of the episode nodes: topics, QoS, scenario parameters and the lockstep protocol.
+
+Lockstep (default): the simulator publishes state k (``/joint_states`` stamped t_k, ``/clock``);
+the camera answers with its measurement stamped t_k, the planner with the plan stamped t_k, the
+controller with the command stamped t_k, and only then does the simulator integrate step k.
+Sensor-like topics are best effort (sensor-data QoS), so a state may be lost: the simulator
+re-sends it after ``resend_timeout_s``, and every node answers a stamp it has already processed
+by re-publishing its cached answer instead of computing again, so a re-send never changes the run.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import String
+
+from avoidman_ros.core.configuration import ConfigurationError
+from avoidman_ros.core.scenario import Scenario, load_scenario
+
+# Topic names (README "Topics" documents each with type, QoS, publisher and subscribers).
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+JOINT_COMMAND = "/joint_command"
+CAMERA_TARGETS = "/camera/targets"
+CAMERA_OBSTACLES = "/camera/obstacles"
+CAMERA_WINDOW = "/camera/window"
+PLANNER_IMAGINARY = "/planner/imaginary_manipulators"
+PLANNER_PEAKS = "/planner/peaks"
+PLANNER_AMSIP = "/planner/amsip"
+PLANNER_MARKERS = "/planner/markers"
+CONTROLLER_PREDICTIONS = "/controller/predictions"
+METRICS = "/avoidman/metrics"
+SCENE_MARKERS = "/avoidman/markers"
+SUMMARY = "/avoidman/summary"
+READY = "/avoidman/ready"
+DIAGNOSTICS = "/diagnostics"
+
+#: Sensor-like streams: best effort, keep last 5 (rclpy's qos_profile_sensor_data).
+SENSOR_QOS: QoSProfile = qos_profile_sensor_data
+#: Commands and plans: reliable, keep last 10.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Latched facts (readiness, the final summary): reliable, transient local.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+
+
+def descriptor(description: str, parameter_type: int, **constraints: Any) -> ParameterDescriptor:
+    """A ParameterDescriptor, with ``integer_range=(lo, hi)`` / ``floating_point_range=(lo, hi)``."""
+    result = ParameterDescriptor(description=description, type=parameter_type)
+    if "integer_range" in constraints:
+        low, high = constraints.pop("integer_range")
+        result.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
+    if "floating_point_range" in constraints:
+        low, high = constraints.pop("floating_point_range")
+        result.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    if constraints:
+        raise TypeError(f"unknown descriptor constraints {sorted(constraints)}")
+    return result
+
+
+class NodeConfigurationError(ValueError):
+    """A node parameter is invalid; the message names it."""
+
+
+class ScenarioParameters:
+    """The parameters every episode node shares, declared on a node and the scenario they select.
+
+    Attributes:
+        scenario: The loaded scenario.
+        mode: Controller mode.
+        seed: Run seed.
+    """
+
+    def __init__(self, node: Node) -> None:
+        node.declare_parameter("scenario", "", descriptor("scenario name or YAML path", ParameterType.PARAMETER_STRING))
+        node.declare_parameter("mode", "multi_preview", descriptor("controller mode", ParameterType.PARAMETER_STRING))
+        node.declare_parameter(
+            "seed", 0, descriptor("seed of the GA and the camera noise", ParameterType.PARAMETER_INTEGER, integer_range=(0, 2**31 - 1))
+        )
+        node.declare_parameter(
+            "overrides", [""], descriptor("scenario overrides key=value (as avoidman-run --set)", ParameterType.PARAMETER_STRING_ARRAY)
+        )
+        name = node.get_parameter("scenario").value
+        if not name:
+            raise NodeConfigurationError("parameter 'scenario' is required (a scenario name or YAML path)")
+        overrides = [item for item in node.get_parameter("overrides").value if item]
+        try:
+            self.scenario: Scenario = load_scenario(name, overrides)
+        except (ConfigurationError, ValueError) as error:
+            raise NodeConfigurationError(str(error)) from None
+        self.mode: str = node.get_parameter("mode").value
+        if self.mode not in self.scenario.modes:
+            raise NodeConfigurationError(f"parameter 'mode': unknown mode '{self.mode}'; expected one of {', '.join(self.scenario.modes)}")
+        self.seed: int = int(node.get_parameter("seed").value)
+
+
+class Readiness:
+    """Announces on ``/avoidman/ready`` once this node's publishers reach their expected subscribers.
+
+    The launcher passes ``expected_subscribers`` ("topic:count" strings) so that no node starts
+    answering before the recorder and its consumers have matched: nothing published is lost.
+    """
+
+    def __init__(self, node: Node, publishers: dict[str, Any]) -> None:
+        node.declare_parameter(
+            "expected_subscribers",
+            [""],
+            descriptor("topic:count pairs this node waits for before announcing ready", ParameterType.PARAMETER_STRING_ARRAY),
+        )
+        self._node = node
+        self._publishers = publishers
+        self._expected: dict[str, int] = {}
+        for item in node.get_parameter("expected_subscribers").value:
+            if not item:
+                continue
+            topic, _, count = item.rpartition(":")
+            if topic not in publishers or not count.isdigit():
+                raise NodeConfigurationError(
+                    f"parameter 'expected_subscribers': '{item}' is not <topic>:<count> for a topic this node publishes"
+                    f" ({', '.join(sorted(publishers))})"
+                )
+            self._expected[topic] = int(count)
+        self._publisher = node.create_publisher(String, READY, LATCHED_QOS)
+        self.announced: bool = False
+        # Steady clock: with use_sim_time the ROS clock stands still until the simulator starts,
+        # and the simulator starts only after this announcement.
+        self._timer = node.create_timer(0.02, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _check(self) -> None:
+        if self.announced:
+            return
+        for topic, count in self._expected.items():
+            if self._publishers[topic].get_subscription_count() < count:
+                return
+        self._publisher.publish(String(data=self._node.get_name()))
+        self.announced = True
+        self._timer.cancel()

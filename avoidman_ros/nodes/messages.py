@@ -1,0 +1,178 @@
+"""Conversions between core values and standard ROS 2 messages (common_interfaces only).
+
+Every float crosses as float64, so a message round trip is exact; rotations travel as the
+quaternions of :mod:`avoidman_ros.core.encoding`, which the in-process runner also applies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, PoseStamped, Quaternion, Vector3
+from nav_msgs.msg import Path
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from avoidman_ros.core import encoding
+from avoidman_ros.core.geometry import Primitive
+from avoidman_ros.core.robot import HandTarget
+
+#: Frame of every pose: the robot base.
+WORLD_FRAME = "world"
+
+
+def time_message(time_ns: int) -> Time:
+    """builtin_interfaces/Time of integer nanoseconds."""
+    return Time(sec=int(time_ns // 1_000_000_000), nanosec=int(time_ns % 1_000_000_000))
+
+
+def time_nanoseconds(stamp: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def duration_message(duration_s: float) -> Duration:
+    """builtin_interfaces/Duration of seconds (rounded to ns)."""
+    nanoseconds = encoding.time_to_nanoseconds(duration_s)
+    return Duration(sec=int(nanoseconds // 1_000_000_000), nanosec=int(nanoseconds % 1_000_000_000))
+
+
+def header(time_ns: int, frame_id: str = WORLD_FRAME) -> Header:
+    """A std_msgs/Header."""
+    return Header(stamp=time_message(time_ns), frame_id=frame_id)
+
+
+# Joint states and commands -----------------------------------------------------------------
+
+
+def joint_state(time_ns: int, names: Sequence[str], position: np.ndarray | None, velocity: np.ndarray | None) -> JointState:
+    """sensor_msgs/JointState (also used for velocity commands, stamped with the state they answer)."""
+    message = JointState(header=header(time_ns, ""), name=list(names))
+    if position is not None:
+        message.position = [float(v) for v in position]
+    if velocity is not None:
+        message.velocity = [float(v) for v in velocity]
+    return message
+
+
+# Targets -----------------------------------------------------------------------------------
+
+
+def pose_stamped(time_ns: int, target: HandTarget) -> PoseStamped:
+    """geometry_msgs/PoseStamped whose z axis is the target's approach direction."""
+    position, quaternion = encoding.encode_target(target)
+    message = PoseStamped(header=header(time_ns))
+    message.pose.position = Point(x=float(position[0]), y=float(position[1]), z=float(position[2]))
+    message.pose.orientation = Quaternion(
+        x=float(quaternion[0]), y=float(quaternion[1]), z=float(quaternion[2]), w=float(quaternion[3])
+    )
+    return message
+
+
+def target_from_pose(message: PoseStamped) -> HandTarget:
+    """Inverse of :func:`pose_stamped`."""
+    p, o = message.pose.position, message.pose.orientation
+    return encoding.decode_target(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
+
+
+def target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int], future: Sequence[HandTarget | None]) -> Path:
+    """nav_msgs/Path of what the camera sees: pose 0 is r_d(t), then each visible r_d(t_i*).
+
+    Each pose's stamp is its time t or t_i*; a future target outside the window is absent, so its
+    index i is recovered from the stamp (t_i* − t = i·t̂).
+    """
+    poses = [pose_stamped(time_ns, current)]
+    for stamp_ns, target in zip(future_times_ns, future):
+        if target is not None:
+            poses.append(pose_stamped(int(stamp_ns), target))
+    return Path(header=header(time_ns), poses=poses)
+
+
+def parse_target_path(message: Path, preview_time_s: float, preview_count: int) -> tuple[HandTarget, list[HandTarget | None]]:
+    """Inverse of :func:`target_path`: the current target and the p future ones (None where absent)."""
+    if not message.poses:
+        raise ValueError("target path has no current pose")
+    time_ns = time_nanoseconds(message.header.stamp)
+    current = target_from_pose(message.poses[0])
+    future: list[HandTarget | None] = [None] * preview_count
+    for pose in message.poses[1:]:
+        index = round((time_nanoseconds(pose.header.stamp) - time_ns) * 1e-9 / preview_time_s)
+        if 1 <= index <= preview_count:
+            future[index - 1] = target_from_pose(pose)
+    return current, future
+
+
+# Obstacles ---------------------------------------------------------------------------------
+
+_KIND_COLORS = {
+    "box": (0.55, 0.55, 0.60, 0.8),
+    "sphere": (0.85, 0.35, 0.25, 0.8),
+    "cylinder": (0.85, 0.55, 0.20, 0.8),
+    "capsule": (0.60, 0.35, 0.80, 0.8),
+    "half_space": (0.40, 0.40, 0.40, 0.4),
+}
+
+
+def obstacle_markers(time_ns: int, primitives: Sequence[Primitive], namespace_prefix: str = "") -> MarkerArray:
+    """visualization_msgs/MarkerArray of obstacle primitives (exact: see core/encoding.py).
+
+    The marker namespace is ``<prefix><kind>`` and the id the primitive's index, so the list order
+    is kept. A DELETEALL marker first clears what an earlier message drew.
+    """
+    markers = [Marker(header=header(time_ns), ns=namespace_prefix + "clear", action=Marker.DELETEALL)]
+    for index, primitive in enumerate(primitives):
+        record = encoding.encode_primitive(primitive)
+        marker = Marker(header=header(time_ns), ns=namespace_prefix + record.kind, id=index, type=record.marker_type)
+        marker.action = Marker.ADD
+        marker.pose.position = Point(x=record.position_m[0], y=record.position_m[1], z=record.position_m[2])
+        x, y, z, w = record.quaternion_xyzw
+        marker.pose.orientation = Quaternion(x=x, y=y, z=z, w=w)
+        marker.scale = Vector3(x=record.scale_m[0], y=record.scale_m[1], z=record.scale_m[2])
+        marker.points = [Point(x=p[0], y=p[1], z=p[2]) for p in record.points_m]
+        red, green, blue, alpha = _KIND_COLORS[record.kind]
+        marker.color = ColorRGBA(r=red, g=green, b=blue, a=alpha)
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+def primitives_from_markers(message: MarkerArray, namespace_prefix: str = "") -> tuple[Primitive, ...]:
+    """Inverse of :func:`obstacle_markers` (markers in id order)."""
+    primitives: list[tuple[int, Primitive]] = []
+    for marker in message.markers:
+        if marker.action != Marker.ADD or not marker.ns.startswith(namespace_prefix):
+            continue
+        kind = marker.ns[len(namespace_prefix):]
+        record = encoding.PrimitiveRecord(
+            kind=kind,
+            marker_type=marker.type,
+            position_m=(marker.pose.position.x, marker.pose.position.y, marker.pose.position.z),
+            quaternion_xyzw=(marker.pose.orientation.x, marker.pose.orientation.y, marker.pose.orientation.z, marker.pose.orientation.w),
+            scale_m=(marker.scale.x, marker.scale.y, marker.scale.z),
+            points_m=tuple((p.x, p.y, p.z) for p in marker.points),
+        )
+        primitives.append((marker.id, encoding.decode_primitive(record)))
+    return tuple(primitive for _, primitive in sorted(primitives, key=lambda item: item[0]))
+
+
+# Trajectories ------------------------------------------------------------------------------
+
+
+def joint_trajectory(
+    time_ns: int, names: Sequence[str], offsets_s: Sequence[float], configurations: Sequence[np.ndarray]
+) -> JointTrajectory:
+    """trajectory_msgs/JointTrajectory with one point per configuration at time_from_start = offset."""
+    message = JointTrajectory(header=header(time_ns), joint_names=list(names))
+    for offset, configuration in zip(offsets_s, configurations):
+        point = JointTrajectoryPoint(positions=[float(v) for v in configuration])
+        point.time_from_start = duration_message(float(offset))
+        message.points.append(point)
+    return message
+
+
+def trajectory_offsets_s(message: JointTrajectory) -> list[float]:
+    """time_from_start of every point, s."""
+    return [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points]

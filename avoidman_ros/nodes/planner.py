@@ -1,0 +1,177 @@
+"""``planner`` node: imaginary manipulators from the 1-step GA (000 §VI, 001 §3).
+
+Waits for the joint state and the camera measurement of the same stamp, advances the GA one
+period and publishes the chosen reachable sequence q_d(t_i*) (``/planner/imaginary_manipulators``,
+trajectory_msgs/JointTrajectory with time_from_start = i·t̂, valid previews only), their AMSIP
+(``/planner/amsip``), every niche peak (``/planner/peaks``) and the imaginary arms as markers.
+Thin wrapper of :class:`avoidman_ros.core.episode.PlanningStage`. In modes without on-line
+planner it only forwards empty plans so the lockstep chain stays the same.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from avoidman_ros.ros_environment import ensure_ament_prefix_path
+
+ensure_ament_prefix_path()
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from geometry_msgs.msg import Point, Vector3  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from avoidman_ros.core.camera import Measurement  # noqa: E402
+from avoidman_ros.core.episode import PlanningStage, build_controller_parameters  # noqa: E402
+from avoidman_ros.nodes import graph, messages  # noqa: E402
+
+
+class PlannerNode(Node):
+    """Publishes the plan answering each (joint state, measurement) pair."""
+
+    def __init__(self) -> None:
+        super().__init__("planner")
+        self.settings = graph.ScenarioParameters(self)
+        scenario = self.settings.scenario
+        self.robot = scenario.build_robot()
+        self.parameters = build_controller_parameters(scenario, self.settings.mode)
+        self.stage = PlanningStage(scenario, self.robot, self.settings.mode, self.settings.seed)
+        self.plan_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_IMAGINARY, graph.COMMAND_QOS)
+        self.peaks_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_PEAKS, graph.COMMAND_QOS)
+        self.amsip_publisher = self.create_publisher(Float64MultiArray, graph.PLANNER_AMSIP, graph.COMMAND_QOS)
+        self.markers_publisher = self.create_publisher(MarkerArray, graph.PLANNER_MARKERS, graph.SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
+        self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
+        self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_targets, graph.SENSOR_QOS)
+        self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
+        self.readiness = graph.Readiness(
+            self,
+            {
+                graph.PLANNER_IMAGINARY: self.plan_publisher,
+                graph.PLANNER_PEAKS: self.peaks_publisher,
+                graph.PLANNER_AMSIP: self.amsip_publisher,
+                graph.PLANNER_MARKERS: self.markers_publisher,
+                graph.DIAGNOSTICS: self.diagnostics_publisher,
+            },
+        )
+        self._states: dict[int, np.ndarray] = {}
+        self._targets: dict[int, Path] = {}
+        self._obstacles: dict[int, MarkerArray] = {}
+        self._last_stamp_ns: int | None = None
+        self._cached: list[tuple] = []
+
+    def on_joint_state(self, message: JointState) -> None:
+        self._states[messages.time_nanoseconds(message.header.stamp)] = np.array(message.position, dtype=float)
+        self._try_plan()
+
+    def on_targets(self, message: Path) -> None:
+        self._targets[messages.time_nanoseconds(message.header.stamp)] = message
+        self._try_plan()
+
+    def on_obstacles(self, message: MarkerArray) -> None:
+        stamp_ns = messages.time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
+        self._obstacles[stamp_ns] = message
+        self._try_plan()
+
+    def _try_plan(self) -> None:
+        ready = set(self._states) & set(self._targets) & set(self._obstacles)
+        if not ready:
+            return
+        stamp_ns = max(ready)
+        q = self._states[stamp_ns]
+        targets, obstacles = self._targets[stamp_ns], self._obstacles[stamp_ns]
+        # Older stamps can never be answered any more (the simulator moved on): forget them.
+        for store in (self._states, self._targets, self._obstacles):
+            for key in [key for key in store if key <= stamp_ns]:
+                del store[key]
+        if stamp_ns == self._last_stamp_ns:
+            for publisher, message in self._cached:
+                publisher.publish(message)
+            return
+        started = time.perf_counter()
+        time_s = stamp_ns * 1e-9
+        _, future = messages.parse_target_path(targets, self.parameters.preview_time_s, self.parameters.preview_count)
+        seen = messages.primitives_from_markers(obstacles)
+        future_times = time_s + self.parameters.preview_time_s * np.arange(1, self.parameters.preview_count + 1)
+        measurement = Measurement(time_s, future_times, future, seen)
+        plan = self.stage.compute(time_s, q, measurement)
+        outgoing = self._messages(stamp_ns, time_s, plan)
+        self._last_stamp_ns, self._cached = stamp_ns, outgoing
+        for publisher, message in outgoing:
+            publisher.publish(message)
+        self._publish_diagnostics(stamp_ns, time.perf_counter() - started, plan)
+
+    def _messages(self, stamp_ns: int, time_s: float, plan) -> list[tuple]:
+        names = self.robot.joint_names
+        if plan is None:
+            return [(self.plan_publisher, messages.joint_trajectory(stamp_ns, names, [], []))]
+        offsets = [float(t - time_s) for t in plan.future_times_s]
+        valid = [i for i in range(len(offsets)) if plan.valid[i]]
+        imaginary = messages.joint_trajectory(stamp_ns, names, [offsets[i] for i in valid], [plan.configurations[i] for i in valid])
+        peak_offsets, peak_configurations = [], []
+        for i, peaks in enumerate(plan.peaks):
+            for peak in peaks:
+                if peak.configuration is not None:
+                    peak_offsets.append(offsets[i])
+                    peak_configurations.append(peak.configuration)
+        peaks = messages.joint_trajectory(stamp_ns, names, peak_offsets, peak_configurations)
+        amsip = Float64MultiArray(data=[float(v) for v in plan.amsip])
+        amsip.layout.dim = [MultiArrayDimension(label="preview", size=len(plan.amsip), stride=len(plan.amsip))]
+        return [
+            (self.plan_publisher, imaginary),
+            (self.peaks_publisher, peaks),
+            (self.amsip_publisher, amsip),
+            (self.markers_publisher, self._arm_markers(stamp_ns, plan)),
+        ]
+
+    def _arm_markers(self, stamp_ns: int, plan) -> MarkerArray:
+        markers = [Marker(header=messages.header(stamp_ns), ns="imaginary", action=Marker.DELETEALL)]
+        for i in range(len(plan.valid)):
+            if not plan.valid[i]:
+                continue
+            points = self.robot.compute_link_points(plan.configurations[i])
+            marker = Marker(header=messages.header(stamp_ns), ns="imaginary", id=i, type=Marker.LINE_STRIP, action=Marker.ADD)
+            marker.pose.orientation.w = 1.0
+            marker.scale = Vector3(x=0.02, y=0.0, z=0.0)
+            shade = 0.3 + 0.7 * i / max(len(plan.valid) - 1, 1)
+            marker.color = ColorRGBA(r=0.1, g=shade, b=0.3, a=0.6)
+            marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
+            markers.append(marker)
+        return MarkerArray(markers=markers)
+
+    def _publish_diagnostics(self, stamp_ns: int, compute_s: float, plan) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="planner", hardware_id="avoidman")
+        status.values = [KeyValue(key="compute_time_us", value=f"{compute_s * 1e6:.1f}")]
+        if plan is not None:
+            status.values.append(KeyValue(key="valid_previews", value=str(int(np.count_nonzero(plan.valid)))))
+        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = PlannerNode()
+    except graph.NodeConfigurationError as error:
+        print(f"planner: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

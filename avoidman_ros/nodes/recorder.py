@@ -1,0 +1,404 @@
+"""``recorder`` node: record topics into an MCAP bag, like ``ros2 bag record -s mcap``.
+
+Usage::
+
+    python -m avoidman_ros.nodes.recorder --ros-args -p bag_path:=bags/run.mcap \\
+        -p "topics:=[/joint_states, /clock]" -p "metadata_yaml:='{avoidman_run: {mode: local}}'"
+
+(the value of ``metadata_yaml`` is YAML text inside a YAML string, hence the inner quotes; see
+:func:`metadata_parameter_override`).
+
+Behaviour, following rosbag2's recorder (Jazzy):
+
+* Each topic's type comes from the graph: the node waits (``discovery_timeout_s``) until every
+  requested topic has a publisher, subscribing to each as soon as it appears.
+* The subscription QoS is adapted to the publishers' offers as rosbag2 does
+  (``Rosbag2QoS::adapt_request_to_offers``): reliable only if every publisher is reliable,
+  transient-local only if every publisher is, deadline/lifespan/liveliness left unspecified so it
+  matches everything. The publishers' offered profiles go into the channel metadata.
+* Messages are taken serialized (``raw=True``) and written as received; log time is the
+  DDS receive timestamp (wall clock) and publish time the publisher's source timestamp, exactly
+  what ``ros2 bag record`` stores without ``--use-sim-time``. Runs on simulated time are recorded
+  the same way (wall-clock log times), so playback timing is the real-time pacing of the run.
+* SIGINT or SIGTERM: messages already received are drained, then the bag is finalised (summary,
+  statistics, final ``rosbag2`` metadata record). ``metadata_yaml`` becomes MCAP metadata records.
+
+Exit status: 0 after a normal stop, 1 if a topic never got a publisher (the bag is still
+finalised with what was recorded), 2 for invalid parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from avoidman_ros.ros_environment import ensure_ament_prefix_path
+
+# Before rclpy and the message packages are imported: rmw and typesupport lookups use the index.
+ensure_ament_prefix_path()
+
+import rclpy  # noqa: E402
+import yaml  # noqa: E402
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.exceptions import ParameterException, ParameterUninitializedException  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import (  # noqa: E402
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rclpy.topic_endpoint_info import TopicEndpointInfo  # noqa: E402
+
+from avoidman_ros.bag import BagError, BagWriter  # noqa: E402
+from avoidman_ros.bag.reader import import_message_class  # noqa: E402
+from avoidman_ros.bag.writer import DEFAULT_CHUNK_SIZE, MAX_CHUNK_SIZE, MIN_CHUNK_SIZE  # noqa: E402
+from avoidman_ros.nodes import ShutdownRequest, spin_until  # noqa: E402
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+#: How often the graph is checked for the requested topics' publishers.
+DISCOVERY_PERIOD_S = 0.05
+#: After a stop request, keep taking already-received messages until none arrives for this long...
+DRAIN_QUIET_S = 0.05
+#: ...but never longer than this (a fast publisher would otherwise keep the recorder alive).
+DRAIN_MAX_S = 1.0
+
+
+class RecorderParameterError(ValueError):
+    """A recorder parameter is missing or invalid (one-line message)."""
+
+
+def adapt_request_to_offers(endpoints: Sequence[TopicEndpointInfo], depth: int) -> QoSProfile:
+    """Subscription QoS that connects to every publisher, as rosbag2's recorder chooses it.
+
+    Reliability and durability are the strictest that all publishers offer; history is keep-last
+    ``depth`` (does not affect compatibility); deadline, lifespan and liveliness stay unspecified,
+    which is compatible with any offer.
+    """
+    offers = [endpoint.qos_profile for endpoint in endpoints]
+    reliable = bool(offers) and all(offer.reliability == ReliabilityPolicy.RELIABLE for offer in offers)
+    transient_local = bool(offers) and all(
+        offer.durability == DurabilityPolicy.TRANSIENT_LOCAL for offer in offers
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE,
+    )
+
+
+def parse_metadata_yaml(text: str) -> dict[str, dict[str, str]]:
+    """``metadata_yaml`` parameter -> MCAP metadata records.
+
+    The text is a YAML mapping of record name to a mapping of keys to values, e.g.
+    ``{avoidman_run: {scenario: "<yaml text>", mode: multi_preview, seed: 3}}``. String values are
+    stored verbatim; other values (numbers, lists, mappings) as their YAML text.
+
+    Raises:
+        RecorderParameterError: Not YAML or not a mapping of mappings.
+    """
+    if not text.strip():
+        return {}
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise RecorderParameterError(f"metadata_yaml is not YAML: {' '.join(str(error).split())}") from None
+    if not isinstance(document, dict):
+        raise RecorderParameterError("metadata_yaml must be a mapping of record name -> mapping")
+    records: dict[str, dict[str, str]] = {}
+    for name, values in document.items():
+        if not isinstance(name, str) or not name or not isinstance(values, dict):
+            raise RecorderParameterError(f"metadata_yaml record {name!r} must be a name with a mapping of values")
+        if name == "rosbag2":
+            raise RecorderParameterError("metadata_yaml record name 'rosbag2' is reserved for the bag writer")
+        records[name] = {str(key): _value_text(value) for key, value in values.items()}
+    return records
+
+
+def _value_text(value: Any) -> str:
+    """A metadata value as text: strings verbatim, anything else as compact YAML."""
+    if isinstance(value, str):
+        return value
+    text = yaml.safe_dump(value, default_flow_style=True).strip()
+    # A bare scalar document ends with the "..." end marker; it is not part of the value.
+    return text[: -len("...")].strip() if text.endswith("...") else text
+
+
+def metadata_parameter_override(records: dict[str, dict[str, str]]) -> str:
+    """``-p`` argument that passes ``records`` as the ``metadata_yaml`` parameter.
+
+    rcl parses a ``-p name:=value`` value as YAML, so a mapping (or multi-line text) cannot be
+    given bare; this quotes the YAML text as one double-quoted scalar (JSON string syntax, which is
+    valid YAML), e.g. ``["--ros-args", "-p", metadata_parameter_override({"avoidman_run": {...}})]``.
+    """
+    return "metadata_yaml:=" + json.dumps(yaml.safe_dump(records, sort_keys=False))
+
+
+def _descriptor(description: str, parameter_type: int, **constraints: Any) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, type=parameter_type, **constraints)
+
+
+class RecorderNode(Node):
+    """Records the ``topics`` parameter's topics into the MCAP file ``bag_path``.
+
+    Raises:
+        RecorderParameterError: Invalid parameters.
+        BagError: The bag file cannot be created (e.g. it exists).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("recorder", **kwargs)
+        self.declare_parameter(
+            "bag_path", "",
+            _descriptor("Output MCAP file (*.mcap, must not exist). Required.", ParameterType.PARAMETER_STRING,
+                        read_only=True),
+        )
+        self.declare_parameter(
+            "topics", Parameter.Type.STRING_ARRAY,
+            _descriptor("Topics to record; types are taken from their publishers. Required.",
+                        ParameterType.PARAMETER_STRING_ARRAY, read_only=True),
+        )
+        self.declare_parameter(
+            "discovery_timeout_s", 10.0,
+            _descriptor("Give up if a topic has no publisher after this long [s].",
+                        ParameterType.PARAMETER_DOUBLE, read_only=True),
+        )
+        self.declare_parameter(
+            "chunk_size_bytes", DEFAULT_CHUNK_SIZE,
+            _descriptor(f"Uncompressed MCAP chunk size [B], {MIN_CHUNK_SIZE}..{MAX_CHUNK_SIZE}; "
+                        "a crash loses at most the chunk in progress.",
+                        ParameterType.PARAMETER_INTEGER, read_only=True),
+        )
+        self.declare_parameter(
+            "compression", "zstd",
+            _descriptor("Chunk compression: zstd, lz4 or none.", ParameterType.PARAMETER_STRING, read_only=True),
+        )
+        self.declare_parameter(
+            "flush_period_s", 5.0,
+            _descriptor("Close the chunk in progress this often [s] so a crash loses at most this "
+                        "much of slow topics; 0 = only when chunks fill.",
+                        ParameterType.PARAMETER_DOUBLE, read_only=True),
+        )
+        self.declare_parameter(
+            "queue_depth", 100,
+            _descriptor("Keep-last depth of each subscription (room for bursts while a chunk is "
+                        "compressed).", ParameterType.PARAMETER_INTEGER, read_only=True),
+        )
+        self.declare_parameter(
+            "metadata_yaml", "",
+            _descriptor("YAML mapping record name -> {key: value} stored as MCAP metadata records "
+                        "(e.g. the launcher's avoidman_run with the scenario).",
+                        ParameterType.PARAMETER_STRING, read_only=True),
+        )
+
+        bag_path = self._get_string("bag_path")
+        if not bag_path:
+            raise RecorderParameterError("parameter bag_path is required (e.g. -p bag_path:=bags/run.mcap)")
+        if not bag_path.endswith(".mcap"):
+            raise RecorderParameterError(f"bag_path must end in .mcap, got {bag_path!r}")
+        try:
+            topics = list(self.get_parameter("topics").value)
+        except ParameterUninitializedException:
+            raise RecorderParameterError("parameter topics is required (e.g. -p topics:=[/joint_states])") from None
+        if not topics:
+            raise RecorderParameterError("parameter topics must name at least one topic")
+        resolved = []
+        for topic in topics:
+            try:
+                resolved.append(self.resolve_topic_name(topic))
+            except Exception:  # noqa: BLE001 (rclpy raises several types for invalid names)
+                raise RecorderParameterError(f"topics: {topic!r} is not a valid topic name") from None
+        if len(set(resolved)) != len(resolved):
+            raise RecorderParameterError(f"topics lists a topic twice: {topics}")
+        timeout_s = self._get_float("discovery_timeout_s")
+        if not math.isfinite(timeout_s) or timeout_s <= 0.0:
+            raise RecorderParameterError(f"discovery_timeout_s must be > 0, got {timeout_s}")
+        chunk_size = self.get_parameter("chunk_size_bytes").value
+        if not MIN_CHUNK_SIZE <= chunk_size <= MAX_CHUNK_SIZE:
+            raise RecorderParameterError(
+                f"chunk_size_bytes must be in {MIN_CHUNK_SIZE}..{MAX_CHUNK_SIZE}, got {chunk_size}"
+            )
+        compression = self._get_string("compression").lower()
+        if compression not in ("zstd", "lz4", "none"):
+            raise RecorderParameterError(f"compression must be zstd, lz4 or none, got {compression!r}")
+        flush_period_s = self._get_float("flush_period_s")
+        if not math.isfinite(flush_period_s) or flush_period_s < 0.0:
+            raise RecorderParameterError(f"flush_period_s must be >= 0, got {flush_period_s}")
+        self._queue_depth = int(self.get_parameter("queue_depth").value)
+        if not 1 <= self._queue_depth <= 100000:
+            raise RecorderParameterError(f"queue_depth must be in 1..100000, got {self._queue_depth}")
+        metadata = parse_metadata_yaml(self._get_string("metadata_yaml"))
+
+        self._writer = BagWriter(bag_path, chunk_size=chunk_size, compression=compression)
+        for name, values in metadata.items():
+            self._writer.add_metadata(name, values)
+        self._pending = resolved
+        self._discovery_deadline = time.monotonic() + timeout_s
+        self._timeout_s = timeout_s
+        self._subscriptions_by_topic: dict[str, Any] = {}
+        #: Why recording failed (None while fine); the main loop stops on it.
+        self.failure: str | None = None
+        # Steady-clock timers: with use_sim_time the node clock follows /clock, which may not run
+        # yet (discovery) or may be what is being recorded.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=steady)
+        self._flush_timer = (
+            self.create_timer(flush_period_s, self._flush, clock=steady) if flush_period_s > 0 else None
+        )
+        self.get_logger().info(f"recording {', '.join(resolved)} to {bag_path} once their publishers appear")
+        self._discover()
+
+    # -- parameters --------------------------------------------------------------------------
+
+    def _get_string(self, name: str) -> str:
+        return str(self.get_parameter(name).value)
+
+    def _get_float(self, name: str) -> float:
+        return float(self.get_parameter(name).value)
+
+    # -- discovery and subscriptions ---------------------------------------------------------
+
+    def _discover(self) -> None:
+        for topic in list(self._pending):
+            endpoints = self.get_publishers_info_by_topic(topic)
+            if not endpoints:
+                continue
+            types = sorted({endpoint.topic_type for endpoint in endpoints})
+            if len(types) != 1:
+                self._fail(f"publishers of {topic} disagree on its type: {', '.join(types)}")
+                return
+            try:
+                self._subscribe(topic, types[0], endpoints)
+            except (BagError, ImportError, AttributeError, LookupError, ValueError) as error:
+                self._fail(f"cannot record {topic} ({types[0]}): {error}")
+                return
+            self._pending.remove(topic)
+        if not self._pending:
+            self._discovery_timer.cancel()
+            self.get_logger().info(f"recording {len(self._subscriptions_by_topic)} topic(s)")
+        elif time.monotonic() > self._discovery_deadline:
+            self._fail(f"no publisher for {', '.join(self._pending)} after {self._timeout_s:g} s")
+
+    def _subscribe(self, topic: str, type_name: str, endpoints: Sequence[TopicEndpointInfo]) -> None:
+        message_class = import_message_class(type_name)
+        hashes = {str(endpoint.topic_type_hash) for endpoint in endpoints if endpoint.topic_type_hash.version > 0}
+        # One hash agreed by all publishers, as rosbag2 stores it; otherwise the installed one.
+        type_hash = hashes.pop() if len(hashes) == 1 else None
+        self._writer.add_topic(
+            topic, type_name, [endpoint.qos_profile for endpoint in endpoints], type_hash=type_hash
+        )
+        qos = adapt_request_to_offers(endpoints, self._queue_depth)
+        self._subscriptions_by_topic[topic] = self.create_subscription(
+            message_class, topic, self._make_callback(topic), qos, raw=True
+        )
+        self.get_logger().info(
+            f"subscribed to {topic} ({type_name}, {len(endpoints)} publisher(s), "
+            f"{qos.reliability.name.lower()}, {qos.durability.name.lower()})"
+        )
+
+    def _make_callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
+        write = self._writer.write
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            # received_timestamp is the DDS reception time on the system clock (what rosbag2 uses
+            # as log time); fall back to now if the rmw does not provide it.
+            received = info.get("received_timestamp") or time.time_ns()
+            source = info.get("source_timestamp") or received
+            write(topic, data, log_time_ns=received, publish_time_ns=source)
+
+        return on_message
+
+    def _flush(self) -> None:
+        if not self._writer.closed:
+            self._writer.flush()
+
+    def _fail(self, reason: str) -> None:
+        if self.failure is None:
+            self.failure = reason
+            self.get_logger().error(reason)
+            self._discovery_timer.cancel()
+
+    # -- results and shutdown ----------------------------------------------------------------
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._writer.message_count
+
+    def message_counts(self) -> dict[str, int]:
+        """Messages written so far per topic."""
+        return self._writer.message_counts()
+
+    def finish(self) -> None:
+        """Stop recording and finalise the bag (idempotent)."""
+        if getattr(self, "_writer", None) is None or self._writer.closed:
+            return
+        for subscription in self._subscriptions_by_topic.values():
+            self.destroy_subscription(subscription)
+        self._subscriptions_by_topic.clear()
+        self._writer.close()
+        counts = ", ".join(f"{topic}: {count}" for topic, count in self._writer.message_counts().items())
+        self.get_logger().info(f"bag {self._writer.path} closed ({counts or 'no topics'})")
+
+    def destroy_node(self) -> None:
+        """Finalise the bag, then destroy the node."""
+        self.finish()
+        super().destroy_node()
+
+
+def drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
+    """Take messages that already arrived before closing: until quiet or ``DRAIN_MAX_S``."""
+    deadline = time.monotonic() + DRAIN_MAX_S
+    while executor.context.ok() and time.monotonic() < deadline:
+        before = node.message_count
+        executor.spin_once(timeout_sec=DRAIN_QUIET_S)
+        if node.message_count == before:
+            return
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point: ``recorder --ros-args -p bag_path:=... -p topics:=[...]``."""
+    # rclpy's handlers would raise KeyboardInterrupt mid-callback; ours only request the stop.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    shutdown = ShutdownRequest().install()
+    node = None
+    status = EXIT_OK
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spin_until(executor, lambda: shutdown.requested or node.failure is not None)
+        if node.failure is not None:
+            status = EXIT_FAILED
+        elif shutdown.signal_count < 2:
+            drain(executor, node)
+    except (RecorderParameterError, BagError) as error:
+        print(f"recorder: error: {error}", file=sys.stderr)
+        status = EXIT_USAGE
+    except ParameterException as error:
+        # rclpy's own checks (declared type, range): make them one line like ours.
+        print(f"recorder: error: {' '.join(str(error).split())}", file=sys.stderr)
+        status = EXIT_USAGE
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

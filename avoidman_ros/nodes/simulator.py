@@ -1,0 +1,270 @@
+"""``simulator`` node: the kinematic manipulator and the true world, owner of sim time.
+
+Publishes ``/clock`` and ``/joint_states``; integrates each ``/joint_command`` over h with RK4
+(:class:`avoidman_ros.core.episode.SimulationStage`); measures the actual arm against the true
+world (``/avoidman/metrics``, ``/diagnostics``), draws arm and object (``/avoidman/markers``) and at
+the end publishes the episode summary (``/avoidman/summary``, JSON, latched) and exits.
+
+Stepping (``stepping`` parameter):
+
+* ``lockstep`` (default): state k is published, and step k is integrated only when the command
+  stamped t_k arrives; runs are deterministic and as fast as the nodes compute. A state nobody
+  answered within ``resend_timeout_s`` is published again (sensor QoS is best effort).
+* ``realtime``: a wall-clock timer steps at 1/h with zero-order hold of the newest command;
+  a command not answering the previous state is *stale*, a tick that starts more than h/2 late
+  is a *missed deadline*; both are counted in the summary.
+
+Before the first state it waits for every node in ``required_nodes`` on ``/avoidman/ready``
+(they announce once their own subscribers are matched) and for ``expected_subscribers`` of its own.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from avoidman_ros.ros_environment import ensure_ament_prefix_path
+
+ensure_ament_prefix_path()
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from geometry_msgs.msg import Point, Vector3  # noqa: E402
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rclpy.clock import Clock as RosClock, ClockType  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from avoidman_ros.core import encoding  # noqa: E402
+from avoidman_ros.core.episode import SimulationStage  # noqa: E402
+from avoidman_ros.core.metrics import EpisodeMetrics  # noqa: E402
+from avoidman_ros.nodes import graph, messages  # noqa: E402
+
+STEPPING_MODES = ("lockstep", "realtime")
+
+
+class SimulatorNode(Node):
+    """Steps the kinematic simulator on commands (lockstep) or on the wall clock (realtime)."""
+
+    def __init__(self) -> None:
+        super().__init__("simulator")
+        self.settings = graph.ScenarioParameters(self)
+        scenario = self.settings.scenario
+        self.declare_parameter("stepping", "lockstep", graph.descriptor("lockstep or realtime", ParameterType.PARAMETER_STRING))
+        self.declare_parameter(
+            "resend_timeout_s", 2.0,
+            graph.descriptor("re-send an unanswered state after this wall time", ParameterType.PARAMETER_DOUBLE, floating_point_range=(0.01, 600.0)),
+        )
+        self.declare_parameter(
+            "required_nodes", [""], graph.descriptor("nodes that must announce ready before the first state", ParameterType.PARAMETER_STRING_ARRAY)
+        )
+        self.declare_parameter("summary_path", "", graph.descriptor("write the summary JSON here at the end", ParameterType.PARAMETER_STRING))
+        self.declare_parameter(
+            "progress_interval_s", 0.0,
+            graph.descriptor("print 'progress k N' lines this often (0: never)", ParameterType.PARAMETER_DOUBLE, floating_point_range=(0.0, 60.0)),
+        )
+        self.stepping: str = self.get_parameter("stepping").value
+        if self.stepping not in STEPPING_MODES:
+            raise graph.NodeConfigurationError(f"parameter 'stepping': expected one of {', '.join(STEPPING_MODES)}, got '{self.stepping}'")
+        self.resend_timeout_s: float = self.get_parameter("resend_timeout_s").value
+        self.required_nodes = {name for name in self.get_parameter("required_nodes").value if name}
+        self.summary_path: str = self.get_parameter("summary_path").value
+        self.progress_interval_s: float = self.get_parameter("progress_interval_s").value
+
+        self.robot = scenario.build_robot()
+        self.stage = SimulationStage(scenario, self.robot)
+        self.step_s = scenario.simulation.step_s
+        self.metrics = EpisodeMetrics(scenario.name, self.settings.mode, self.settings.seed)
+
+        self.clock_publisher = self.create_publisher(Clock, graph.CLOCK, graph.COMMAND_QOS)
+        self.state_publisher = self.create_publisher(JointState, graph.JOINT_STATES, graph.SENSOR_QOS)
+        self.metrics_publisher = self.create_publisher(Float64MultiArray, graph.METRICS, graph.COMMAND_QOS)
+        self.markers_publisher = self.create_publisher(MarkerArray, graph.SCENE_MARKERS, graph.SENSOR_QOS)
+        self.summary_publisher = self.create_publisher(String, graph.SUMMARY, graph.LATCHED_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
+        self.readiness = graph.Readiness(
+            self,
+            {
+                graph.JOINT_STATES: self.state_publisher,
+                graph.CLOCK: self.clock_publisher,
+                graph.METRICS: self.metrics_publisher,
+                graph.SCENE_MARKERS: self.markers_publisher,
+                graph.SUMMARY: self.summary_publisher,
+                graph.DIAGNOSTICS: self.diagnostics_publisher,
+            },
+        )
+        self.create_subscription(JointState, graph.JOINT_COMMAND, self.on_command, graph.COMMAND_QOS)
+        self.create_subscription(String, graph.READY, self.on_ready, graph.LATCHED_QOS)
+
+        self.steady_clock = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.ready_nodes: set[str] = set()
+        self.started = False
+        self.finished = False
+        self.step_index = 0
+        self.state_stamp_ns = 0
+        self.last_sent_wall = 0.0
+        self.resends = 0
+        self.wall_started = 0.0
+        self.last_progress_wall = 0.0
+        self.latest_command: np.ndarray | None = None
+        self.latest_command_stamp_ns = -1
+        self.stale_commands = 0
+        self.missed_deadlines = 0
+        self.next_tick_wall = 0.0
+        self.start_timer = self.create_timer(0.02, self.try_start, clock=self.steady_clock)
+        self.watchdog = None
+        self.tick_timer = None
+
+    # Start ---------------------------------------------------------------------------------
+
+    def on_ready(self, message: String) -> None:
+        self.ready_nodes.add(message.data)
+
+    def try_start(self) -> None:
+        if self.started or not self.readiness.announced or not self.required_nodes <= self.ready_nodes:
+            return
+        self.started = True
+        self.start_timer.cancel()
+        self.get_logger().info(f"all nodes ready ({', '.join(sorted(self.ready_nodes))}): stepping ({self.stepping})")
+        self.wall_started = time.perf_counter()
+        self.publish_scene_markers(0)
+        self.publish_state()
+        if self.stepping == "lockstep":
+            self.watchdog = self.create_timer(min(0.05, self.resend_timeout_s / 4), self.resend_if_unanswered, clock=self.steady_clock)
+        else:
+            self.next_tick_wall = time.perf_counter() + self.step_s
+            self.tick_timer = self.create_timer(self.step_s, self.on_tick, clock=self.steady_clock)
+
+    # State out -----------------------------------------------------------------------------
+
+    def publish_state(self) -> None:
+        q = self.stage.simulator.q
+        self.state_stamp_ns = encoding.time_to_nanoseconds(self.stage.simulator.time_s)
+        self.clock_publisher.publish(Clock(clock=messages.time_message(self.state_stamp_ns)))
+        self.state_publisher.publish(messages.joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
+        self.last_sent_wall = time.perf_counter()
+
+    def resend_if_unanswered(self) -> None:
+        if not self.finished and time.perf_counter() - self.last_sent_wall > self.resend_timeout_s:
+            self.resends += 1
+            self.publish_state()
+
+    # Commands in -----------------------------------------------------------------------------
+
+    def on_command(self, message: JointState) -> None:
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        command = np.array(message.velocity, dtype=float)
+        if self.stepping == "realtime":
+            if stamp_ns > self.latest_command_stamp_ns:
+                self.latest_command, self.latest_command_stamp_ns = command, stamp_ns
+            return
+        if not self.started or self.finished or stamp_ns != self.state_stamp_ns:
+            return  # a duplicate answer to an earlier state
+        self.advance(command)
+
+    def on_tick(self) -> None:
+        if self.finished:
+            return
+        now = time.perf_counter()
+        if now - self.next_tick_wall > 0.5 * self.step_s:
+            self.missed_deadlines += 1
+        self.next_tick_wall += self.step_s
+        if self.latest_command is None or self.latest_command_stamp_ns != self.state_stamp_ns:
+            self.stale_commands += 1
+        command = np.zeros(self.robot.nq) if self.latest_command is None else self.latest_command
+        self.advance(command)
+
+    # Integration -----------------------------------------------------------------------------
+
+    def advance(self, command: np.ndarray) -> None:
+        started = time.perf_counter()
+        step, sample = self.stage.step(command)
+        self.metrics.add(sample)
+        self.step_index += 1
+        stamp_ns = encoding.time_to_nanoseconds(step.time_s)
+        data = [step.time_s, sample.amsip, sample.manipulability, sample.tracking_error_m, sample.approach_error_rad]
+        data += [float(v) for v in sample.link_clearances_m]
+        metrics = Float64MultiArray(data=data)
+        metrics.layout.dim = [MultiArrayDimension(label="time_s,amsip,manipulability,tracking_m,approach_rad,clearance_link1..", size=len(data), stride=len(data))]
+        self.metrics_publisher.publish(metrics)
+        if step.collisions:
+            status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name="simulator/collision", hardware_id="avoidman")
+            status.message = f"links {sorted({event.link for event in step.collisions})} in contact"
+            status.values = [KeyValue(key=f"link{e.link}_depth_m", value=f"{e.depth_m:.6f}") for e in step.collisions]
+            self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+        self.publish_scene_markers(stamp_ns)
+        self.report_progress()
+        if self.step_index >= self.stage.step_count:
+            self.finish()
+            return
+        timing = DiagnosticStatus(level=DiagnosticStatus.OK, name="simulator", hardware_id="avoidman")
+        timing.values = [KeyValue(key="compute_time_us", value=f"{(time.perf_counter() - started) * 1e6:.1f}")]
+        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[timing]))
+        self.publish_state()
+
+    def report_progress(self) -> None:
+        if self.progress_interval_s <= 0.0:
+            return
+        now = time.perf_counter()
+        if now - self.last_progress_wall >= self.progress_interval_s or self.step_index >= self.stage.step_count:
+            self.last_progress_wall = now
+            print(f"progress {self.step_index} {self.stage.step_count}", flush=True)
+
+    def publish_scene_markers(self, stamp_ns: int) -> None:
+        points = self.robot.compute_link_points(self.stage.simulator.q)
+        arm = Marker(header=messages.header(stamp_ns), ns="arm", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+        arm.pose.orientation.w = 1.0
+        arm.scale = Vector3(x=2.0 * self.robot.link_radius_m, y=0.0, z=0.0)
+        arm.color = ColorRGBA(r=1.0, g=0.8, b=0.1, a=1.0)
+        arm.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
+        scene = messages.obstacle_markers(stamp_ns, self.settings.scenario.world.compute_obstacles(self.stage.simulator.time_s), "object/")
+        scene.markers.append(arm)
+        self.markers_publisher.publish(scene)
+
+    def finish(self) -> None:
+        self.finished = True
+        summary = self.metrics.compute_summary(True, time.perf_counter() - self.wall_started)
+        summary["stepping"] = self.stepping
+        summary["resent_states"] = self.resends
+        if self.stepping == "realtime":
+            summary["missed_deadlines"] = self.missed_deadlines
+            summary["stale_commands"] = self.stale_commands
+        text = json.dumps(summary)
+        self.summary_publisher.publish(String(data=text))
+        if self.summary_path:
+            with open(self.summary_path, "w") as stream:
+                stream.write(text + "\n")
+        self.get_logger().info(f"episode finished: {self.step_index} steps")
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = SimulatorNode()
+    except graph.NodeConfigurationError as error:
+        print(f"simulator: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        # Give the latched summary and the last messages time to reach the recorder.
+        deadline = time.perf_counter() + 0.5
+        while rclpy.ok() and time.perf_counter() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
