@@ -65,7 +65,7 @@ def build_controller_parameters(scenario: Scenario, mode: str) -> ControllerPara
         redundancy_joints=tuple(settings.redundancy_joints),
         potential_gain=scenario.potential.gain,
         influence_distance_m=scenario.potential.influence_distance_m,
-        prediction_difference_steps=getattr(settings, "prediction_difference_steps", 1),
+        prediction_difference_steps=settings.prediction_difference_steps,
     )
 
 

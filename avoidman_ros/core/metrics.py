@@ -95,6 +95,9 @@ class EpisodeMetrics:
         tracking = np.array([s.tracking_error_m for s in samples])
         sim_time = samples[-1].time_s if samples else 0.0
         collided_links = sorted({link for s in samples for link in s.collided_links})
+        # After a collision S is dominated by the contact cap and the FIRAS floor; the mean up to
+        # the first contact compares runs on what the seeds plot.
+        before = np.array([s.amsip for s in samples if first_collision is None or s.time_s < first_collision])
         summary = {
             "scenario": self.scenario,
             "mode": self.mode,
@@ -105,6 +108,7 @@ class EpisodeMetrics:
             "min_clearance": finite_min,
             "amsip_mean": float(amsip.mean()) if amsip.size else None,
             "amsip_min": float(amsip.min()) if amsip.size else None,
+            "amsip_mean_before_collision": float(before.mean()) if before.size else None,
             "manipulability_mean": float(np.mean([s.manipulability for s in samples])) if samples else None,
             "tracking_rms": float(math.sqrt(np.mean(tracking**2))) if tracking.size else None,
             "tracking_max": float(tracking.max()) if tracking.size else None,

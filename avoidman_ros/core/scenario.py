@@ -66,7 +66,16 @@ TOP_LEVEL_KEYS = (
     "planner",
     "modes",
 )
-CONTROLLER_KEYS = ("kp", "kv", "damping", "preview_time_s", "preview_count", "weights", "redundancy_joints")
+CONTROLLER_KEYS = (
+    "kp",
+    "kv",
+    "damping",
+    "preview_time_s",
+    "preview_count",
+    "weights",
+    "redundancy_joints",
+    "prediction_difference_steps",
+)
 
 
 # ==============================================================================================
@@ -87,6 +96,8 @@ class ControllerParameters:
         preview_count: Number of future times p (≥ 1).
         weights: k_1..k_p, each ≥ 0, summing to 1 (000 eq.25, 002 §VI).
         redundancy_joints: 0-based joints the redundancy vector l acts on (001 eq.8: q1, q2 → (0, 1)).
+        prediction_difference_steps: m: predictive modes difference the history over m·h (1 = the
+            seeds' eq.14 with h; see controllers.PredictiveController on stability).
     """
 
     kp: float
@@ -96,6 +107,7 @@ class ControllerParameters:
     preview_count: int
     weights: tuple[float, ...]
     redundancy_joints: tuple[int, ...]
+    prediction_difference_steps: int = 1
 
 
 @dataclass(frozen=True)
@@ -624,6 +636,7 @@ _CONTROLLER_DEFAULTS: dict[str, Any] = {
     "preview_count": 3,
     "weights": [0.30, 0.65, 0.05],
     "redundancy_joints": [0, 1],
+    "prediction_difference_steps": 1,
 }
 
 
@@ -679,6 +692,9 @@ def _parse_controller(section: Section, joint_count: int, defaults: Section | No
         preview_count=preview_count,
         weights=tuple(weights),
         redundancy_joints=tuple(joints),
+        prediction_difference_steps=source_of("prediction_difference_steps").integer(
+            "prediction_difference_steps", default=_CONTROLLER_DEFAULTS["prediction_difference_steps"], minimum=1
+        ),
     )
 
 

@@ -1,0 +1,66 @@
+"""avoidman-run as a user runs it: real subprocesses, JSON output, errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from avoidman_ros.core.controllers import CONTROLLER_MODES
+from avoidman_ros.core.metrics import SUMMARY_KEYS
+
+
+def run(*arguments):
+    return subprocess.run([sys.executable, "-m", "avoidman_ros.cli.run", *arguments], capture_output=True, text=True, timeout=300)
+
+
+def test_lists():
+    scenarios = run("--list-scenarios")
+    assert scenarios.returncode == 0
+    assert {"planar_af", "pa10_straight", "pa10_curve", "pa10_sudden_obstacle"} <= set(scenarios.stdout.split())
+    modes = run("--list-modes")
+    assert modes.stdout.split() == list(CONTROLLER_MODES)
+
+
+@pytest.mark.parametrize("scenario,mode", [("planar_af", "multi_preview"), ("pa10_straight", "predictive1")])
+def test_json_summary_of_a_short_episode(tmp_path, scenario, mode):
+    output = tmp_path / "summary.json"
+    completed = run("--scenario", scenario, "--mode", mode, "--seed", "4", "--set", "simulation.duration_s=0.9", "--json", str(output))
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads(output.read_text())
+    assert set(SUMMARY_KEYS) <= set(summary)
+    assert (summary["scenario"], summary["mode"], summary["seed"]) == (scenario, mode, 4)
+    assert summary["steps"] == 30 and summary["sim_time"] == pytest.approx(0.9)
+    assert summary["completed"] and not summary["collided"] and summary["first_collision_time"] is None
+    assert summary["tracking_max"] < 0.01
+    assert f"{scenario} / {mode} / seed 4" in completed.stdout
+
+
+def test_same_seed_same_result_different_seed_different_plan(tmp_path):
+    results = []
+    for seed in (1, 1, 2):
+        output = tmp_path / f"s{seed}_{len(results)}.json"
+        completed = run("--scenario", "planar_af", "--mode", "multi_preview", "--seed", str(seed), "--set", "simulation.duration_s=1.5", "--json", str(output))
+        assert completed.returncode == 0, completed.stderr
+        results.append(json.loads(output.read_text()))
+    strip = lambda summary: {k: v for k, v in summary.items() if k != "wall_time"}  # noqa: E731
+    assert strip(results[0]) == strip(results[1])
+    assert results[0]["amsip_mean"] != results[2]["amsip_mean"]
+
+
+@pytest.mark.parametrize(
+    "arguments,fragment",
+    [
+        (("--scenario", "nope", "--mode", "local"), "nope"),
+        (("--scenario", "planar_af", "--mode", "fast"), "unknown mode 'fast'"),
+        (("--scenario", "planar_af", "--mode", "local", "--set", "controller.weights=[0.5,0.6,0.1]"), "weights"),
+        (("--scenario", "planar_af", "--mode", "local", "--set", "novalue"), "novalue"),
+        (("--scenario", "planar_af", "--mode", "local", "--json", "/nonexistent/x.json"), "/nonexistent"),
+        (("--mode", "local",), "--scenario and --mode are required"),
+    ],
+)
+def test_bad_input_one_line_status_2(arguments, fragment):
+    completed = run(*arguments)
+    assert completed.returncode == 2
+    lines = completed.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], completed.stderr

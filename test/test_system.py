@@ -1,0 +1,164 @@
+"""System test: whole episodes through the real node graph, compared with the in-process runner.
+
+``avoidman-launch`` starts every node as its own process (real rclpy, real Fast DDS) inside a
+private network namespace when root; the episode is recorded to MCAP. The bag must hold every
+documented topic with the right type and count, ``/clock`` must be monotonic, an independent reader
+(rosbags) must open it and parse its schemas, and the graph's summary must equal
+``avoidman-run``'s for the same scenario, mode and seed.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from avoidman_ros.cli.launch import RECORDED_TOPICS
+from avoidman_ros.core.episode import run_episode
+from avoidman_ros.core.scenario import load_scenario
+from netns import PrivateNetwork
+
+from avoidman_ros.bag import BagReader  # noqa: E402  (after ros_environment setup in avoidman_ros.bag)
+
+#: Topic -> type, as README's "Topics" table documents them.
+DOCUMENTED_TYPES = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/joint_command": "sensor_msgs/msg/JointState",
+    "/camera/targets": "nav_msgs/msg/Path",
+    "/camera/obstacles": "visualization_msgs/msg/MarkerArray",
+    "/camera/window": "visualization_msgs/msg/MarkerArray",
+    "/planner/imaginary_manipulators": "trajectory_msgs/msg/JointTrajectory",
+    "/planner/peaks": "trajectory_msgs/msg/JointTrajectory",
+    "/planner/amsip": "std_msgs/msg/Float64MultiArray",
+    "/planner/markers": "visualization_msgs/msg/MarkerArray",
+    "/controller/predictions": "trajectory_msgs/msg/JointTrajectory",
+    "/avoidman/metrics": "std_msgs/msg/Float64MultiArray",
+    "/avoidman/markers": "visualization_msgs/msg/MarkerArray",
+    "/avoidman/summary": "std_msgs/msg/String",
+    "/avoidman/ready": "std_msgs/msg/String",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+#: Summary keys that legitimately differ between the runners.
+RUNNER_SPECIFIC_KEYS = {"wall_time", "bag", "graph_wall_time", "ros_domain_id", "stepping", "resent_states"}
+
+CASES = [
+    # (scenario, mode): the planar seed-000 path with the GA planner, the PA10 with predictions.
+    ("planar_af", "multi_preview"),
+    ("pa10_straight", "predictive1"),
+]
+
+
+@pytest.fixture(scope="module")
+def network():
+    with PrivateNetwork() as private:
+        yield private
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{s}-{m}" for s, m in CASES])
+def graph_run(request, network, tmp_path_factory):
+    scenario, mode = request.param
+    directory = tmp_path_factory.mktemp(f"{scenario}_{mode}")
+    bag = directory / "run.mcap"
+    summary_file = directory / "summary.json"
+    command = [
+        sys.executable, "-m", "avoidman_ros.cli.launch",
+        "--scenario", scenario, "--mode", mode, "--seed", "3", "--bag", str(bag), "--json", str(summary_file),
+        "--timeout", "900",
+    ]
+    completed = network.run(command, capture_output=True, text=True, timeout=1000)
+    assert completed.returncode == 0, completed.stderr[-2000:]
+    expected = run_episode(load_scenario(scenario), mode, seed=3).summary
+    return {"bag": bag, "summary": json.loads(summary_file.read_text()), "expected": expected, "mode": mode, "stdout": completed.stdout}
+
+
+def test_runs_inside_a_private_network_when_root(network):
+    import os
+
+    if os.geteuid() == 0:
+        assert network.isolated, network.reason
+        assert network.interfaces() == ["lo"]
+
+
+def test_summary_equals_the_in_process_run(graph_run):
+    summary, expected = graph_run["summary"], graph_run["expected"]
+    assert summary["bag"] == str(graph_run["bag"])
+    for key, value in expected.items():
+        if key in RUNNER_SPECIFIC_KEYS:
+            continue
+        assert summary[key] == value, key
+    assert summary["resent_states"] == 0  # lockstep never needed a re-send on loopback
+
+
+def test_bag_holds_every_documented_topic_with_type_and_count(graph_run):
+    reader = BagReader(graph_run["bag"])
+    assert reader.profile == "ros2"
+    topics = reader.topics()
+    assert set(topics) == set(RECORDED_TOPICS) == set(DOCUMENTED_TYPES)
+    for topic, type_name in DOCUMENTED_TYPES.items():
+        assert topics[topic] == type_name, topic
+    counts = reader.message_counts()
+    steps = graph_run["expected"]["steps"]
+    # One message per step on every lockstep stream (state k = 0..N-1 is answered once each).
+    for topic in ("/clock", "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/planner/imaginary_manipulators", "/avoidman/metrics"):
+        assert counts[topic] == steps, topic
+    assert counts["/avoidman/summary"] == 1
+    assert counts["/avoidman/ready"] == 4  # camera_window, planner, controller, simulator
+    assert counts["/controller/predictions"] == (steps if graph_run["mode"].startswith("predictive") else 0)
+    assert counts["/planner/peaks"] == steps
+    metadata = reader.metadata()
+    assert metadata["avoidman_run"]["mode"] == graph_run["mode"]
+    assert "rosbag2" in metadata
+
+
+def test_clock_is_monotonic_and_matches_the_steps(graph_run):
+    reader = BagReader(graph_run["bag"])
+    stamps = [m.message.clock.sec * 1_000_000_000 + m.message.clock.nanosec for m in reader.messages(["/clock"])]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert stamps[0] == 0
+    step_ns = round(load_scenario(graph_run["expected"]["scenario"]).simulation.step_s * 1e9)
+    assert all(abs((b - a) - step_ns) <= 1 for a, b in zip(stamps, stamps[1:]))
+
+
+def test_metrics_in_the_bag_reproduce_the_summary(graph_run):
+    reader = BagReader(graph_run["bag"])
+    rows = [list(m.message.data) for m in reader.messages(["/avoidman/metrics"])]
+    amsip = [row[1] for row in rows]
+    assert sum(amsip) / len(amsip) == pytest.approx(graph_run["summary"]["amsip_mean"], rel=1e-12)
+    assert min(amsip) == graph_run["summary"]["amsip_min"]
+    summary = json.loads(next(reader.messages(["/avoidman/summary"])).message.data)
+    assert summary["steps"] == graph_run["summary"]["steps"]
+
+
+def test_independent_reader_opens_the_bag_and_parses_every_schema(graph_run):
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(graph_run["bag"])]) as reader:
+        assert {c.topic for c in reader.connections} == set(DOCUMENTED_TYPES)
+        # rosbags parses each connection's ros2msg schema into its type store on open; a message of
+        # every type must decode (JointState is checked with our reader: rosbags 0.11.9 rejects the
+        # 4 pad bytes Fast CDR writes before an empty trailing float64[], see test_bag.py).
+        decoded = set()
+        for connection, _, raw in reader.messages():
+            if connection.msgtype in decoded or connection.msgtype == "sensor_msgs/msg/JointState":
+                continue
+            reader.deserialize(raw, connection.msgtype)
+            decoded.add(connection.msgtype)
+    assert len(decoded) == len(set(DOCUMENTED_TYPES.values())) - 1
+
+
+def test_launcher_rejects_bad_input_with_one_line_and_status_2(tmp_path):
+    cases = [
+        (["--scenario", "nope", "--mode", "local"], "nope"),
+        (["--scenario", "planar_af", "--mode", "fast"], "unknown mode 'fast'"),
+        (["--scenario", "planar_af", "--mode", "local", "--set", "controller.kv=-1"], "controller.kv"),
+    ]
+    for arguments, fragment in cases:
+        completed = subprocess.run([sys.executable, "-m", "avoidman_ros.cli.launch", *arguments], capture_output=True, text=True, timeout=120)
+        assert completed.returncode == 2
+        lines = completed.stderr.strip().splitlines()
+        assert len(lines) == 1 and fragment in lines[0], completed.stderr
