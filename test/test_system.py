@@ -125,13 +125,18 @@ def test_clock_is_monotonic_and_matches_the_steps(graph_run):
 
 
 def test_metrics_in_the_bag_reproduce_the_summary(graph_run):
+    from avoidman_ros.core.metrics import EpisodeMetrics, sample_from_metrics_row
+
     reader = BagReader(graph_run["bag"])
-    rows = [list(m.message.data) for m in reader.messages(["/avoidman/metrics"])]
-    amsip = [row[1] for row in rows]
-    assert sum(amsip) / len(amsip) == pytest.approx(graph_run["summary"]["amsip_mean"], rel=1e-12)
-    assert min(amsip) == graph_run["summary"]["amsip_min"]
-    summary = json.loads(next(reader.messages(["/avoidman/summary"])).message.data)
-    assert summary["steps"] == graph_run["summary"]["steps"]
+    summary = graph_run["summary"]
+    metrics = EpisodeMetrics(summary["scenario"], summary["mode"], summary["seed"])
+    for message in reader.messages(["/avoidman/metrics"]):
+        metrics.add(sample_from_metrics_row(message.message.data))
+    rebuilt = metrics.compute_summary(True, summary["wall_time"])
+    for key, value in rebuilt.items():
+        assert summary[key] == value, key
+    recorded = json.loads(next(reader.messages(["/avoidman/summary"])).message.data)
+    assert recorded["steps"] == summary["steps"]
 
 
 def test_independent_reader_opens_the_bag_and_parses_every_schema(graph_run):

@@ -33,6 +33,15 @@ SUMMARY_KEYS = (
 )
 
 
+#: Layout of one ``/avoidman/metrics`` row (std_msgs/Float64MultiArray), the per-step record bags keep.
+METRICS_LABEL = (
+    "time_s,amsip,manipulability,tracking_error_m,approach_error_rad,joint_limit_hits,speed_limit_hits,"
+    "clearance_link1_m..clearance_link(n-1)_m"
+)
+#: Columns before the per-link clearances in a metrics row.
+METRICS_FIXED_COLUMNS = 7
+
+
 @dataclass(frozen=True)
 class StepSample:
     """What is measured of the actual arm after one step.
@@ -58,6 +67,23 @@ class StepSample:
     collided_links: tuple[int, ...]
     joint_limit_hits: int
     speed_limit_hits: int
+
+
+def sample_from_metrics_row(row: list[float] | np.ndarray) -> StepSample:
+    """The :class:`StepSample` a ``/avoidman/metrics`` row was made from (collisions = clearance ≤ 0)."""
+    values = np.asarray(row, dtype=float)
+    clearances = values[METRICS_FIXED_COLUMNS:].copy()
+    return StepSample(
+        time_s=float(values[0]),
+        amsip=float(values[1]),
+        manipulability=float(values[2]),
+        link_clearances_m=clearances,
+        tracking_error_m=float(values[3]),
+        approach_error_rad=float(values[4]),
+        collided_links=tuple(int(i) + 1 for i in np.flatnonzero(clearances <= 0.0)),
+        joint_limit_hits=int(values[5]),
+        speed_limit_hits=int(values[6]),
+    )
 
 
 @dataclass

@@ -43,10 +43,25 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import SimulationStage  # noqa: E402
-from avoidman_ros.core.metrics import EpisodeMetrics  # noqa: E402
+from avoidman_ros.core.metrics import METRICS_LABEL, EpisodeMetrics, StepSample  # noqa: E402
 from avoidman_ros.nodes import graph, messages  # noqa: E402
 
 STEPPING_MODES = ("lockstep", "realtime")
+
+
+def metrics_row(sample: StepSample) -> list[float]:
+    """One ``/avoidman/metrics`` row (layout :data:`METRICS_LABEL`); bag analysis rebuilds the
+    :class:`~avoidman_ros.core.metrics.StepSample` from it with :func:`sample_from_metrics_row`."""
+    return [
+        sample.time_s,
+        sample.amsip,
+        sample.manipulability,
+        sample.tracking_error_m,
+        sample.approach_error_rad,
+        float(sample.joint_limit_hits),
+        float(sample.speed_limit_hits),
+        *(float(v) for v in sample.link_clearances_m),
+    ]
 
 
 class SimulatorNode(Node):
@@ -188,10 +203,8 @@ class SimulatorNode(Node):
         self.metrics.add(sample)
         self.step_index += 1
         stamp_ns = encoding.time_to_nanoseconds(step.time_s)
-        data = [step.time_s, sample.amsip, sample.manipulability, sample.tracking_error_m, sample.approach_error_rad]
-        data += [float(v) for v in sample.link_clearances_m]
-        metrics = Float64MultiArray(data=data)
-        metrics.layout.dim = [MultiArrayDimension(label="time_s,amsip,manipulability,tracking_m,approach_rad,clearance_link1..", size=len(data), stride=len(data))]
+        metrics = Float64MultiArray(data=metrics_row(sample))
+        metrics.layout.dim = [MultiArrayDimension(label=METRICS_LABEL, size=len(metrics.data), stride=len(metrics.data))]
         self.metrics_publisher.publish(metrics)
         if step.collisions:
             status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name="simulator/collision", hardware_id="avoidman")
