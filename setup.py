@@ -16,6 +16,8 @@ CONSOLE_SCRIPTS = [
     "avoidman-inspect = avoidman_ros.cli.inspect:main",
     "avoidman-run = avoidman_ros.cli.run:main",
     "avoidman-launch = avoidman_ros.cli.launch:main",
+    "avoidman-bench = avoidman_ros.cli.bench:main",
+    "avoidman-analyze = avoidman_ros.cli.analyze:main",
     # Nodes, found by `ros2 run avoidman_ros <name>` in lib/avoidman_ros (setup.cfg).
     "simulator = avoidman_ros.nodes.simulator:main",
     "camera_window = avoidman_ros.nodes.camera_window:main",
@@ -44,5 +46,7 @@ setup(
     description="Avoidance-manipulability preview and predictive control of redundant manipulators",
     license="Apache-2.0",
     tests_require=["pytest"],
+    # Optional: the peer of `avoidman-bench --peer pink` (pink's differential IK and two QP solvers).
+    extras_require={"peer": ["pin-pink>=3.1", "quadprog", "daqp"]},
     entry_points={"console_scripts": CONSOLE_SCRIPTS},
 )

@@ -20,6 +20,7 @@ from avoidman_ros.core.planner import (
     PathPlanner,
     PlannedPath,
     compute_reachable_sequence,
+    compute_transition_clearances,
     make_redundancy_parametrization,
 )
 from avoidman_ros.core.potential import FirasPotential, ObstaclePotential
@@ -73,6 +74,17 @@ def independent_evaluator(robot, obstacles, firas=FIRAS):
 
 def planar_parametrization(robot):
     return PlanarRedundancy(robot.link_lengths_m, robot.lower_limits_rad, robot.upper_limits_rad)
+
+
+def planar_branch(q):
+    """Branch of PlanarRedundancy (0: q_n >= 0, 1: q_n < 0), from the joint angle directly."""
+    return 0 if q[-1] >= 0.0 else 1
+
+
+def straight_transition_clear(evaluator, start, end, samples=8):
+    """The straight joint-space motion start → end has no contact at its interior samples k/(M+1)."""
+    fractions = np.arange(1, samples + 1)[:, None] / (samples + 1.0)
+    return bool(np.all(evaluator.compute_batch(start + fractions * (end - start)).min_clearance_m > 0.0))
 
 
 def assert_within_limits(robot, q):
@@ -367,6 +379,199 @@ def test_dp_hashed_transitions_match_dense(seed):
     assert hashed.total_score == dense.total_score
 
 
+def edge_passes(seed, level, start, end):
+    """A deterministic pseudo-random edge test (≈ 40 % fail), a function of the edge alone."""
+    key = np.concatenate([[seed, level], np.round(start, 9), np.round(end, 9)])
+    return (hash(key.tobytes()) % 5) >= 2
+
+
+def enumerate_best(root, levels, scores, steps, passes, branches=None):
+    """Exhaustive (deepest, best total) over all sequences, with an edge predicate."""
+    best_depth, best_total = 0, -np.inf
+    counts = [len(level) for level in levels]
+    for depth in range(1, len(levels) + 1):
+        for choice in itertools.product(*[range(k) for k in counts[:depth]]):
+            previous, previous_branch, total, ok = root, None if branches is None else branches[0], 0.0, True
+            for level, index in enumerate(choice):
+                node = levels[level][index]
+                if (
+                    scores[level][index] < 0
+                    or np.any(np.abs(node - previous) > steps[level])
+                    or (branches is not None and branches[level + 1][index] != previous_branch)
+                    or not passes(level, previous, node)
+                ):
+                    ok = False
+                    break
+                total += scores[level][index]
+                previous = node
+                previous_branch = None if branches is None else branches[level + 1][index]
+            if ok and (depth > best_depth or (depth == best_depth and total > best_total)):
+                best_depth, best_total = depth, total
+    return best_depth, best_total
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_dp_lazy_transition_checks_match_exhaustive_enumeration(seed):
+    """Lazy edge checks give the optimum over the passable edges, checking only a few of them."""
+    rng = np.random.default_rng(200 + seed)
+    n, counts = 3, [5, 6, 4, 5]
+    root = np.zeros(n)
+    levels = [rng.uniform(-1.5, 1.5, size=(k, n)) * (i + 1) / 2 for i, k in enumerate(counts)]
+    scores = [rng.uniform(-0.5, 2.0, size=k) for k in counts]
+    steps = rng.uniform(0.8, 1.6, size=(len(counts), n))
+    calls = []
+
+    def check(levels, starts, ends):
+        calls.append(starts.shape[0])
+        return np.array([edge_passes(seed, level, a, b) for level, a, b in zip(levels, starts, ends)])
+
+    sequence = compute_reachable_sequence(root, levels, scores, steps, transition_check=check)
+    best_depth, best_total = enumerate_best(root, levels, scores, steps, lambda i, a, b: edge_passes(seed, i, a, b))
+    assert sequence.depth == best_depth
+    assert sequence.checked_transitions == sum(calls) and not sequence.budget_exhausted
+    previous = root
+    for level, index in enumerate(sequence.indices):  # the chosen edges all pass
+        assert edge_passes(seed, level, previous, levels[level][index])
+        previous = levels[level][index]
+    if best_depth:
+        assert sequence.total_score == pytest.approx(best_total, abs=1e-12)
+    # Each edge is checked at most once: at most 5 from the root + 5·6 + 6·4 + 4·5 pairs.
+    assert sequence.checked_transitions <= 5 + 30 + 24 + 20
+
+    # IK branch labels: an edge must keep the branch; same optimum as the enumeration.
+    branches = [np.array([0])] + [rng.integers(0, 2, size=k) for k in counts]
+    labelled = compute_reachable_sequence(
+        root, levels, scores, steps, transition_check=check, root_branch=0, level_branches=branches[1:]
+    )
+    depth, total = enumerate_best(root, levels, scores, steps, lambda i, a, b: edge_passes(seed, i, a, b), branches)
+    assert labelled.depth == depth
+    if depth:
+        assert labelled.total_score == pytest.approx(total, abs=1e-12)
+        assert all(branches[level + 1][index] == 0 for level, index in enumerate(labelled.indices))
+
+
+def test_dp_transition_budget_returns_a_checked_sequence():
+    rng = np.random.default_rng(7)
+    n, counts = 3, [8, 8, 8]
+    root = np.zeros(n)
+    levels = [rng.uniform(-1.0, 1.0, size=(k, n)) for k in counts]
+    scores = [rng.uniform(0.0, 2.0, size=k) for k in counts]
+    steps = np.full(n, 10.0)  # everything within reach: only the edge test matters
+
+    def check(levels, starts, ends):
+        return np.array([edge_passes(1, level, a, b) for level, a, b in zip(levels, starts, ends)])
+
+    full = compute_reachable_sequence(root, levels, scores, steps, transition_check=check)
+    for budget in (1, 3, 6, 10):
+        limited = compute_reachable_sequence(
+            root, levels, scores, steps, transition_check=check, max_transition_checks=budget
+        )
+        assert limited.checked_transitions <= budget
+        if limited.budget_exhausted:
+            assert (limited.depth, limited.total_score) <= (full.depth, full.total_score)
+        previous = root
+        for level, index in enumerate(limited.indices):
+            assert edge_passes(1, level, previous, levels[level][index])
+            previous = levels[level][index]
+        total = sum(scores[level][index] for level, index in enumerate(limited.indices))
+        assert limited.total_score == pytest.approx(total if limited.indices else -np.inf)
+    assert compute_reachable_sequence(
+        root, levels, scores, steps, transition_check=check, max_transition_checks=10**6
+    ) == full
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_dp_hashed_transitions_with_checks_and_branches_match_dense(seed):
+    rng = np.random.default_rng(300 + seed)
+    n, counts = 4, [700, 800, 600, 750]
+    root = np.zeros(n)
+    levels = [rng.uniform(-2.0, 2.0, size=(k, n)) * min(1.0, 0.4 * (i + 1)) for i, k in enumerate(counts)]
+    scores = [np.round(rng.uniform(-0.3, 1.0, size=k), 1) for k in counts]
+    branches = [rng.integers(0, 2, size=k) for k in counts]
+    steps = np.array([0.6, 0.5, 0.8, 0.7])
+
+    rejected = 0
+    for side in (-1.0, 1.0):
+
+        def check(levels, starts, ends, side=side):  # vectorised: a "wall" at q_0 = ∓0.1
+            return side * 0.5 * (starts[:, 0] + ends[:, 0]) > 0.1
+
+        options = dict(transition_check=check, root_branch=0, level_branches=branches)
+        hashed = compute_reachable_sequence(root, levels, scores, steps, hash_joint_count=2, **options)
+        dense = compute_reachable_sequence(root, levels, scores, steps, hash_joint_count=0, **options)
+        assert hashed.depth == dense.depth == len(counts)
+        assert hashed.total_score == dense.total_score
+        rejected += hashed.rejected_transitions
+        previous = root
+        for level, index in enumerate(hashed.indices):
+            assert branches[level][index] == 0 and check([level], previous[None], levels[level][index][None])[0]
+            previous = levels[level][index]
+    assert rejected > 0  # every first edge fails one of the two walls: the checks mattered
+
+
+DETOUR_OBSTACLE = Sphere(np.array([0.65, 0.0, 0.0]), 0.05)
+
+
+def test_transition_through_an_obstacle_is_rejected_and_a_detour_chosen(planar_robot):
+    """a and b are collision-free, but swinging the stretched arm from a to b sweeps links 2–3
+    through the sphere; folding the arm on the way (c) clears it. The DP must go a → c → b."""
+    a = np.array([-0.6, 0.0, 0.0, 0.0])
+    b = np.array([0.6, 0.0, 0.0, 0.0])
+    c = np.array([2.3, -3.0, -0.7, 0.0])
+    evaluator = independent_evaluator(planar_robot, (DETOUR_OBSTACLE,))
+    fractions = np.linspace(0.0, 1.0, 201)[:, None]
+
+    def dense_clearance(start, end):
+        return evaluator.compute_batch(start + fractions * (end - start)).min_clearance_m
+
+    assert np.all(evaluator.compute_batch(np.array([a, b, c])).min_clearance_m > 0.1)  # all three free
+    assert dense_clearance(a, b).min() < 0.0  # the direct swing collides (links 2-3 at q1 = 0)
+    assert dense_clearance(a, c).min() > 0.05 and dense_clearance(c, b).min() > 0.05  # the detour is free
+
+    planner = make_planar_planner(planar_robot)  # default transition check, 8 samples
+    check = planner.make_transition_check(planner.compute_evaluator((DETOUR_OBSTACLE,)))
+    levels = [np.array([b, c]), np.array([b])]
+    scores = [np.array([10.0, 1.0]), np.array([10.0])]
+    steps = np.full(4, 5.0)  # the speed test passes every edge
+    assert compute_reachable_sequence(a, levels, scores, steps).indices == (0, 0)  # speed only: a → b → b
+    sequence = compute_reachable_sequence(a, levels, scores, steps, transition_check=check)
+    assert sequence.indices == (1, 0) and sequence.total_score == 11.0  # a → c → b
+    assert sequence.rejected_transitions >= 1
+    # The planner's sampled clearance agrees with the independent one at the same samples.
+    samples = np.arange(1, 9)[:, None] / 9.0
+    for start, end in ((a, b), (a, c), (c, b)):
+        expected = evaluator.compute_batch(start + samples * (end - start)).min_clearance_m.min()
+        got = compute_transition_clearances(planar_robot, planner.compute_evaluator((DETOUR_OBSTACLE,)), start, end, 8)
+        assert got[0] == pytest.approx(expected, abs=1e-12)
+    # No samples or no obstacles: no clearance limit, and no check at all with transition_samples = 0.
+    assert compute_transition_clearances(planar_robot, evaluator, a, b, 0)[0] == np.inf
+    assert compute_transition_clearances(planar_robot, independent_evaluator(planar_robot, ()), a, b, 8)[0] == np.inf
+    assert make_planar_planner(planar_robot, transition_samples=0).make_transition_check(evaluator) is None
+    # A clearance margin: the detour passes at 0.05 m, not at 0.2 m (then nothing reaches level 1).
+    strict = make_planar_planner(planar_robot, transition_clearance_m=0.2)
+    strict_check = strict.make_transition_check(strict.compute_evaluator((DETOUR_OBSTACLE,)))
+    assert compute_reachable_sequence(a, levels, scores, steps, transition_check=strict_check).depth < 2
+
+
+def test_path_planner_transitions_are_checked_and_collision_free(planar_robot, fig5_on_target):
+    """The offline DP checks its edges by default (lazily: at least the chosen path's), every
+    straight motion between consecutive samples of the path is collision-free, and turning the
+    check off can only raise the total (it only removes edges)."""
+    planner = PathPlanner(planar_robot, firas=FIRAS, sample_interval_s=0.5, grid_counts=36)
+    assert planner.transition_samples == 8 and planner.allow_branch_changes
+    times = planner.compute_sample_times(0.0, 2.0)
+    targets = [HandTarget.planar(0.6, 0.3)] * times.size
+    path = planner.compute_path(times, targets, (OBSTACLE,), fig5_on_target)
+    evaluator = independent_evaluator(planar_robot, (OBSTACLE,))
+    for k in range(1, times.size):
+        assert straight_transition_clear(evaluator, path.configurations[k - 1], path.configurations[k])
+    assert planner.last_sequence.checked_transitions >= times.size - 1
+    off = PathPlanner(planar_robot, firas=FIRAS, sample_interval_s=0.5, grid_counts=36, transition_samples=0)
+    off_path = off.compute_path(times, targets, (OBSTACLE,), fig5_on_target)
+    assert off.last_sequence.checked_transitions == 0
+    assert off_path.total_amsip >= path.total_amsip - 1e-12  # the check can only remove edges
+
+
 # ==============================================================================================
 # ImaginaryManipulatorPlanner
 # ==============================================================================================
@@ -421,9 +626,12 @@ def test_planar_planner_outputs_reach_targets_and_match_amsip(planar_robot, fig5
             hand, _ = planar_robot.compute_hand_pose(output.configurations[i])
             np.testing.assert_allclose(hand, targets[i].position_m, atol=1e-9)
             assert_within_limits(planar_robot, output.configurations[i])
-            # Reachable: every joint within v_max * t_hat of the previous element.
+            # Reachable: every joint within v_max * t_hat of the previous element, on the arm's
+            # IK branch, and the straight joint-space motion from it is collision-free.
             step = 0.5 * planar_robot.velocity_limits_rad_s
             assert np.all(np.abs(output.configurations[i] - previous) <= step + 1e-12)
+            assert planar_branch(output.configurations[i]) == planar_branch(q)
+            assert straight_transition_clear(evaluator, previous, output.configurations[i])
             previous = output.configurations[i]
         for i, peaks in enumerate(output.peaks):
             assert 1 <= len(peaks) <= 5
@@ -484,31 +692,61 @@ def test_planner_sequence_respects_tight_speed_limits(fig5_on_target):
     assert output.amsip[0] < best_peak.amsip
 
 
-def test_planner_peaks_mode_beats_every_reachable_peak_sequence(planar_robot, fig5_on_target):
-    """With the DP nodes = peaks (+ current), its total is ≥ any reachable sequence of peaks."""
-    planner = make_planar_planner(planar_robot, preview_time_s=2.5, sequence_nodes="peaks", seed=3)
+@pytest.mark.parametrize("transition_check", [False, True])
+def test_planner_peaks_mode_beats_every_reachable_peak_sequence(planar_robot, fig5_on_target, transition_check):
+    """With the DP nodes = peaks (+ current), its total is ≥ any reachable sequence of peaks.
+
+    Without the transition check (``transition_samples=0``, ``allow_branch_changes=True``)
+    reachable is the speed test and S ≥ 0 alone, the planner's behaviour before the transition
+    check. With the defaults, reachable also means on the arm's IK branch and a collision-free
+    straight joint-space motion between consecutive elements (8 interior samples), re-checked
+    here independently. In this setup the peak sequences of the speed test then run through the
+    obstacle next to the Fig. 5 arm (seed 3: all of them, which is why the old, speed-only
+    expectation fails with the check); the planner must still return a valid sequence (through
+    the current-arm individuals) whose transitions pass.
+    """
+    options = {} if transition_check else dict(transition_samples=0, allow_branch_changes=True)
+    planner = make_planar_planner(
+        planar_robot, preview_time_s=2.5, sequence_nodes="peaks", seed=3, max_transition_checks=None, **options
+    )
     targets = [HandTarget.planar(0.6, 0.3 - 0.02 * i) for i in range(3)]
     step = 2.5 * planar_robot.velocity_limits_rad_s
+    evaluator = independent_evaluator(planar_robot, (OBSTACLE,))
     q = fig5_on_target
-    checked = 0
+    checked = speed_only = 0
     for period in range(20):
         output = planner.compute_plan(0.1 * period, q, targets, (OBSTACLE,))
+        assert not planner.last_sequence.budget_exhausted
+        assert output.valid.all()
         best_total = -np.inf
         for choice in itertools.product(*output.peaks):
-            previous, total, ok = q, 0.0, True
+            previous, total, ok, fast = q, 0.0, True, True
             for peak in choice:
                 if peak.amsip < 0 or np.any(np.abs(peak.configuration - previous) > step):
-                    ok = False
+                    ok = fast = False
                     break
+                if transition_check and (
+                    planar_branch(peak.configuration) != planar_branch(q)
+                    or not straight_transition_clear(evaluator, previous, peak.configuration)
+                ):
+                    ok = False
                 total += peak.amsip
                 previous = peak.configuration
+            speed_only += fast
             if ok:
                 best_total = max(best_total, total)
         if np.isfinite(best_total):
             checked += 1
-            assert output.valid.all()
             assert output.amsip.sum() >= best_total - 1e-12
-    assert checked > 0
+        previous = q
+        for configuration in output.configurations:
+            if transition_check:
+                assert planar_branch(configuration) == planar_branch(q)
+                assert straight_transition_clear(evaluator, previous, configuration)
+            previous = configuration
+    assert speed_only > 0
+    if not transition_check:
+        assert checked > 0
 
 
 def test_planner_invisible_target_ends_the_sequence(planar_robot, fig5_on_target):

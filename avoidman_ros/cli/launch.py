@@ -163,6 +163,7 @@ class NodeProcesses:
     def __init__(self) -> None:
         self.processes: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
+        self.peak_rss_mib: dict[str, float] = {}
 
     def start(self, name: str, params_file: Path, environment: dict, log_directory: Path, capture_stdout: bool = False) -> subprocess.Popen:
         log = log_directory / f"{name}.log"
@@ -189,10 +190,13 @@ class NodeProcesses:
         return None
 
     def stop(self, names: Sequence[str]) -> None:
-        """SIGINT the named nodes, wait, SIGKILL what is left."""
+        """SIGINT the named nodes, wait, SIGKILL what is left (their peak RSS is read first)."""
         for name in names:
             process = self.processes.get(name)
             if process is not None and process.poll() is None:
+                peak = read_peak_rss_mib(process.pid)
+                if peak is not None:
+                    self.peak_rss_mib[name] = peak
                 process.send_signal(signal.SIGINT)
         deadline = time.monotonic() + STOP_TIMEOUT_S
         for name in names:
@@ -211,6 +215,18 @@ class NodeProcesses:
         except (KeyError, OSError):
             return ""
         return " | ".join(text[-lines:])
+
+
+def read_peak_rss_mib(pid: int) -> float | None:
+    """Peak resident set size (``VmHWM`` of /proc/<pid>/status) in MiB, None where unreadable."""
+    try:
+        with open(f"/proc/{pid}/status") as stream:
+            for line in stream:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -295,6 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary["bag"] = str(bag)
     summary["graph_wall_time"] = time.perf_counter() - started
     summary["ros_domain_id"] = domain_id
+    summary["node_peak_rss_mib"] = {name: round(value, 1) for name, value in nodes.peak_rss_mib.items()}
     print(format_summary(summary))
     print(f"  bag: {bag}")
     if arguments.json is not None:

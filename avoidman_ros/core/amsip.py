@@ -17,6 +17,7 @@ import numpy as np
 from avoidman_ros.core.avoidance import (
     AvoidanceEllipsoid,
     compute_amsi,
+    compute_batch_avoidance_volumes,
     compute_ellipsoid,
     compute_ellipsoid_volumes,
     compute_first_avoidance_matrices,
@@ -89,9 +90,12 @@ class AmsipEvaluator:
         q = np.atleast_2d(np.asarray(configurations, dtype=float))
         state = self.robot.compute_chain_state(q)
         point_jacobians = self.robot.kinematics.compute_link_point_jacobians(state)
-        task_jacobians = self.robot.compute_batch_task_jacobians(state)
-        first_matrices = _first_matrices(self.robot, point_jacobians, task_jacobians)
-        ranks, volumes = compute_ellipsoid_volumes(first_matrices, nominal_ranks=self.nominal_ranks)
+        task_jacobians = self.robot.compute_batch_task_jacobians(state, point_jacobians)
+        ranks, volumes, manipulability = compute_batch_avoidance_volumes(
+            intermediate_tip_jacobians(point_jacobians, self.robot.workspace_dimension),
+            task_jacobians,
+            self.nominal_ranks,
+        )
         amsi = compute_amsi(volumes, self.link_weights)
         clearances = self.obstacle_potential.compute_clearances(state)
         potential = self.obstacle_potential.compute_potential(clearances)
@@ -109,7 +113,7 @@ class AmsipEvaluator:
             amsip=amsip,
             ranks=ranks,
             volumes=volumes,
-            manipulability=compute_manipulability(task_jacobians),
+            manipulability=manipulability,
             min_clearance_m=min_clearance,
             contact=contact,
             clearances=clearances,

@@ -14,6 +14,7 @@ configuration and a whole GA population.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -152,6 +153,147 @@ def compute_ellipsoid_volumes(
     products = np.prod(np.where(used, singular_values, 1.0), axis=-1)
     volumes = np.where(nominal > 0, ball_volumes[nominal] * products, 0.0)
     return ranks, volumes
+
+
+def _sum_squared_minors(matrices: np.ndarray, order: int) -> np.ndarray:
+    r"""Σ of the squared ``order`` × ``order`` minors of stacked matrices (..., w, k) -> (...).
+
+    By Cauchy–Binet this is the elementary symmetric polynomial :math:`e_r(\sigma_1^2, ...)` of
+    the squared singular values, i.e. :math:`\|\Lambda^r A\|_F^2`. A sum of squares: no
+    cancellation, so it stays accurate (to rounding of the minors) down to rank deficiency.
+    """
+    rows, columns = matrices.shape[-2:]
+    if order == 1:
+        return np.einsum("...ij,...ij->...", matrices, matrices)
+    if order == 2 and columns == 2:
+        first, second = matrices[..., 0], matrices[..., 1]  # the two columns, (..., w)
+        if rows == 2:
+            minor = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
+            return minor * minor
+        if rows == 3:
+            x = first[..., 1] * second[..., 2] - first[..., 2] * second[..., 1]
+            y = first[..., 2] * second[..., 0] - first[..., 0] * second[..., 2]
+            z = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
+            return x * x + y * y + z * z
+    if order == 2:
+        row_a, row_b = np.triu_indices(rows, k=1)
+        col_a, col_b = np.triu_indices(columns, k=1)
+        first, second = matrices[..., row_a, :], matrices[..., row_b, :]
+        minors = first[..., col_a] * second[..., col_b] - first[..., col_b] * second[..., col_a]
+        return np.einsum("...ij,...ij->...", minors, minors)
+    if order == 3 and rows == 3:
+        triples = np.array(list(itertools.combinations(range(columns), 3)), dtype=int).reshape(-1, 3)
+        x, y, z = (matrices[..., :, triples[:, j]] for j in range(3))  # (..., 3, T) columns
+        cross = np.stack(
+            (
+                y[..., 1, :] * z[..., 2, :] - y[..., 2, :] * z[..., 1, :],
+                y[..., 2, :] * z[..., 0, :] - y[..., 0, :] * z[..., 2, :],
+                y[..., 0, :] * z[..., 1, :] - y[..., 1, :] * z[..., 0, :],
+            ),
+            axis=-2,
+        )
+        minors = np.einsum("...it,...it->...t", x, cross)
+        return np.einsum("...t,...t->...", minors, minors)
+    singular_values = np.linalg.svd(matrices, compute_uv=False)
+    products = np.array([np.prod(c, axis=0) for c in itertools.combinations(np.moveaxis(singular_values, -1, 0), order)])
+    return np.sum(products * products, axis=0)
+
+
+def _count_singular_values_above(matrices: np.ndarray, tolerance: float) -> np.ndarray:
+    r"""Number of singular values > tolerance of stacked matrices (..., w, k) -> (...).
+
+    For at most two singular values (w ≤ 2 or k ≤ 2) they follow in closed form from
+    :math:`s = \sigma_1^2 + \sigma_2^2` (Frobenius) and :math:`p = \sigma_1\sigma_2` (the 2 × 2
+    minors, :func:`_sum_squared_minors`): :math:`\sigma_1 = \sqrt{(s + \sqrt{s^2 - 4p^2})/2}`,
+    which has no cancellation, and :math:`\sigma_2 = p/\sigma_1`, as accurate as p. Otherwise
+    an SVD.
+    """
+    rows, columns = matrices.shape[-2:]
+    pair_count = min(rows, columns)
+    if pair_count > 2:
+        return np.count_nonzero(np.linalg.svd(matrices, compute_uv=False) > tolerance, axis=-1)
+    total = _sum_squared_minors(matrices, 1)
+    if pair_count == 1:
+        return (np.sqrt(total) > tolerance).astype(int)
+    product = np.sqrt(_sum_squared_minors(matrices, 2))
+    largest = np.sqrt(0.5 * (total + np.sqrt(np.maximum(total * total - 4.0 * product * product, 0.0))))
+    smallest = product / np.where(largest > 0.0, largest, 1.0)
+    return (largest > tolerance).astype(int) + (smallest > tolerance)
+
+
+#: A task Jacobian whose |det R| (QR of J^T) is at most this times ‖J‖_F^m may be rank deficient
+#: by the pseudo-inverse's relative tolerance; such rows take the SVD path
+#: (:func:`compute_batch_avoidance_volumes`).
+_QR_SUSPICION_RATIO = 1e-9
+
+
+def compute_batch_avoidance_volumes(
+    tip_jacobians: np.ndarray,
+    task_jacobians: np.ndarray,
+    nominal_ranks: np.ndarray,
+    rank_tolerance: float = DEFAULT_RANK_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Ranks and nominal-rank volumes of :math:`{}^1M_i = J_i N` without an SVD per ¹M_i.
+
+    Same results as :func:`compute_null_space_projector` + :func:`compute_first_avoidance_matrices`
+    + :func:`compute_ellipsoid_volumes` (tests: to 1e-9), computed as follows. With Z (n × k) an
+    orthonormal basis of the null space of J_n, :math:`N = Z Z^T`, so ¹M_i = (J_i Z) Zᵀ has the
+    singular values of the small w × k matrix :math:`A_i = J_i Z` (k = n − m: 2 for the PA10 and
+    the planar 4-link arms). Z is the last k columns of the complete QR of J_nᵀ (one Householder
+    QR per configuration, about 4× cheaper than the SVD behind ``pinv``). For a nominal rank r the
+    volume :math:`c_r \prod_{j \le r} \sigma_j` is :math:`c_r \sqrt{e_r(\sigma^2)}`, the sum of the
+    squared r × r minors of A_i (Cauchy–Binet), exact whenever the actual rank is at most r, which
+    is what the nominal (generic, i.e. largest) rank guarantees; ranks come from the closed-form
+    singular values of :func:`_count_singular_values_above`. The Yoshikawa manipulability is
+    :math:`|\det R| = \sqrt{\det(J_n J_n^T)}`.
+
+    Rows that could be rank deficient in the pseudo-inverse's sense (|det R| tiny against
+    ‖J‖^m) and rows whose actual rank exceeds the nominal one take the reference SVD path.
+
+    Args:
+        tip_jacobians: Intermediate-link tip Jacobians J_i, (B, L, w, n).
+        task_jacobians: J_n, (B, m, n).
+        nominal_ranks: (L,) dimension of each link's volume (000 §V-A).
+        rank_tolerance: Singular values at or below this count as zero for ``ranks``.
+
+    Returns:
+        ``(ranks (B, L), volumes (B, L), manipulability (B,))``.
+    """
+    batch, task_rows, joints = task_jacobians.shape
+    nominal = np.asarray(nominal_ranks, dtype=int)
+    null_dimension = joints - task_rows
+    if null_dimension <= 0:
+        # No redundancy: N = 0 for a full-rank task, so the reference path is as cheap.
+        return _reference_avoidance_volumes(tip_jacobians, task_jacobians, nominal, rank_tolerance)
+    orthogonal, triangular = np.linalg.qr(np.swapaxes(task_jacobians, -1, -2), mode="complete")
+    diagonal = np.abs(np.diagonal(triangular, axis1=-2, axis2=-1))  # (B, m)
+    manipulability = np.prod(diagonal, axis=-1)
+    scale = np.sqrt(np.einsum("bij,bij->b", task_jacobians, task_jacobians))
+    suspicious = manipulability <= _QR_SUSPICION_RATIO * scale**task_rows
+    basis = orthogonal[:, :, task_rows:]  # (B, n, k)
+    reduced = tip_jacobians @ basis[:, None]  # A_i = J_i Z, (B, L, w, k)
+    ranks = _count_singular_values_above(reduced, rank_tolerance)
+    volumes = np.zeros(ranks.shape)
+    for order in np.unique(nominal):
+        if order == 0:
+            continue
+        links = np.flatnonzero(nominal == order)
+        volumes[:, links] = unit_ball_volume(int(order)) * np.sqrt(_sum_squared_minors(reduced[:, links], int(order)))
+    fallback = np.flatnonzero(suspicious | np.any(ranks > nominal, axis=-1))
+    if fallback.size:
+        ranks[fallback], volumes[fallback], manipulability[fallback] = _reference_avoidance_volumes(
+            tip_jacobians[fallback], task_jacobians[fallback], nominal, rank_tolerance
+        )
+    return ranks, volumes, manipulability
+
+
+def _reference_avoidance_volumes(
+    tip_jacobians: np.ndarray, task_jacobians: np.ndarray, nominal: np.ndarray, rank_tolerance: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The SVD path: N from the pseudo-inverse, ¹M_i = J_i N, singular values of every ¹M_i."""
+    matrices = compute_first_avoidance_matrices(tip_jacobians, compute_null_space_projector(task_jacobians))
+    ranks, volumes = compute_ellipsoid_volumes(matrices, rank_tolerance, nominal_ranks=nominal)
+    return ranks, volumes, compute_manipulability(task_jacobians)
 
 
 def compute_nominal_ranks(matrices: np.ndarray, rank_tolerance: float = DEFAULT_RANK_TOLERANCE) -> np.ndarray:

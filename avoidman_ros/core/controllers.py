@@ -581,16 +581,32 @@ class PotentialController(RedundancyController):
                 self.parameters.joint_limit_gain, self.parameters.joint_limit_influence_rad,
             )
         self.link_indices: tuple[int, ...] = tuple(range(1, robot.nq))
+        self._potential: ObstaclePotential | None = None
+        self._potential_obstacles: tuple[Primitive, ...] = ()
+
+    def _potential_for(self, obstacles: tuple[Primitive, ...]) -> ObstaclePotential:
+        """The obstacle potential, rebuilt only when the obstacle tuple changes (element identity)."""
+        same = (
+            self._potential is not None
+            and len(obstacles) == len(self._potential_obstacles)
+            and all(a is b for a, b in zip(obstacles, self._potential_obstacles))
+        )
+        if not same:
+            self._potential = ObstaclePotential(obstacles, self.firas, self.robot.link_radius_m, self.link_indices)
+            self._potential_obstacles = obstacles  # holding them keeps identity comparison sound
+        return self._potential
 
     def compute_potential_gradient(self, controller_input: ControllerInput) -> np.ndarray:
         """∂U/∂q at q(t), shape (n,) (obstacles + joint-limit barrier)."""
         gradient = np.zeros(self.robot.nq)
         obstacles = controller_input.seen_obstacles
         if obstacles:
-            potential = ObstaclePotential(obstacles, self.firas, self.robot.link_radius_m, self.link_indices)
-            clearances = potential.compute_clearances(self.task_kinematics.compute_chain_state())
-            jacobians = self.task_kinematics.compute_link_point_jacobians()
-            gradient += potential.compute_potential_gradient(clearances, jacobians)[0]
+            potential = self._potential_for(tuple(obstacles))
+            # Exact closest points only for pairs within ρ₀ (the others add nothing to ∂U/∂q).
+            clearances = potential.compute_near_clearances(self.task_kinematics.compute_chain_state())
+            if np.any(clearances.clearance_m <= self.firas.influence_distance_m):  # else ∂U/∂q = 0
+                jacobians = self.task_kinematics.compute_link_point_jacobians()
+                gradient += potential.compute_potential_gradient(clearances, jacobians)[0]
         if self.joint_limit_barrier is not None:
             _, barrier_gradient = self.joint_limit_barrier.compute_value_and_gradient(
                 np.asarray(controller_input.q, dtype=float)[None, :]

@@ -18,6 +18,7 @@ Conventions:
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Iterator, Mapping, Sequence
 
@@ -31,10 +32,10 @@ FloatArray = NDArray[np.float64]
 #: which converge quadratically from there; every other piece of the distance along
 #: the segment has a closed-form candidate. (On 4e5 random segments 8 steps already
 #: matched a 60-step bisection to 3e-15 m.)
-BISECTION_ITERATIONS = 16
+BISECTION_ITERATIONS = 8
 
 #: Newton steps on the rim-circle piece after bisection (1.5e-5 → 1e-10 → rounding).
-RIM_NEWTON_STEPS = 3
+RIM_NEWTON_STEPS = 4
 
 # Orthonormality tolerance for user-supplied rotation matrices: loose enough for
 # matrices computed from quaternions or rpy in float64, tight enough that the
@@ -115,15 +116,21 @@ def _sign_nonnegative(x: FloatArray) -> FloatArray:
 
 def _to_local(x: FloatArray, center: FloatArray, rotation: FloatArray) -> FloatArray:
     """World point → primitive frame. ``rotation`` may carry leading axes."""
-    return ((x - center)[..., None, :] @ rotation)[..., 0, :]
+    return _direction_to_local(x - center, rotation)
+
+
+# Rotations of (..., 3) vectors by (..., 3, 3) matrices as three broadcast multiply-adds: a
+# batched ``@`` of 1 × 3 by 3 × 3 matrices pays numpy's per-matrix overhead for every segment.
 
 
 def _direction_to_local(v: FloatArray, rotation: FloatArray) -> FloatArray:
-    return (v[..., None, :] @ rotation)[..., 0, :]
+    """``v @ R`` (components in the frame whose axes are R's columns)."""
+    return v[..., 0, None] * rotation[..., 0, :] + v[..., 1, None] * rotation[..., 1, :] + v[..., 2, None] * rotation[..., 2, :]
 
 
 def _direction_to_world(v: FloatArray, rotation: FloatArray) -> FloatArray:
-    return (rotation @ v[..., :, None])[..., 0]
+    """``R @ v``."""
+    return v[..., 0, None] * rotation[..., :, 0] + v[..., 1, None] * rotation[..., :, 1] + v[..., 2, None] * rotation[..., :, 2]
 
 
 def _closest_fraction(start: FloatArray, direction: FloatArray, point: FloatArray) -> FloatArray:
@@ -132,6 +139,22 @@ def _closest_fraction(start: FloatArray, direction: FloatArray, point: FloatArra
     ok = length_sq > 0.0
     t = np.where(ok, _dot(point - start, direction) / np.where(ok, length_sq, 1.0), 0.0)
     return np.clip(t, 0.0, 1.0)
+
+
+def _bits_per_round(size: int) -> int:
+    """Bisection steps done per vectorised round (k-section with k = 2**bits).
+
+    One round of k-section evaluates the slope at the k − 1 interior points of the
+    bracket at once and keeps the sub-interval where its sign changes, which is exactly
+    ``bits`` bisection steps (same dyadic points, same bracket) for a monotone slope.
+    Small batches are dominated by numpy's per-call overhead, so they take more points
+    per round and fewer rounds; large batches are dominated by arithmetic and bisect.
+    """
+    if size <= 64:
+        return 4
+    if size <= 512:
+        return 2
+    return 1
 
 
 def _bisect_convex(slope_of_fraction, shape: tuple[int, ...], iterations: int):
@@ -143,17 +166,30 @@ def _bisect_convex(slope_of_fraction, shape: tuple[int, ...], iterations: int):
     exact minimiser when the slope there already points outwards (this also covers
     zero-length segments, whose slope is 0, giving t* = 0).
 
+    The bisection steps are grouped in rounds of k-section (:func:`_bits_per_round`);
+    the bracket is the one plain bisection would give.
+
     Returns:
         ``(t, lo, hi)``: the estimate and a bracket ``lo <= t <= hi`` of width
         ``2**-iterations`` (or the exact endpoint, with a zero-width bracket).
     """
-    slope_0 = slope_of_fraction(np.zeros(shape))
-    slope_1 = slope_of_fraction(np.ones(shape))
+    ends = slope_of_fraction(np.broadcast_to(np.array([0.0, 1.0]).reshape((2,) + (1,) * len(shape)), (2,) + shape))
+    slope_0, slope_1 = ends[0], ends[1]
     lo = np.zeros(shape)
     width = 1.0
-    for _ in range(iterations):
-        width *= 0.5
-        lo = lo + (slope_of_fraction(lo + width) < 0.0) * width
+    bits = _bits_per_round(int(np.prod(shape)))
+    done = 0
+    while done < iterations:
+        step_bits = min(bits, iterations - done)
+        sections = 1 << step_bits
+        width /= sections
+        if sections == 2:
+            lo = lo + (slope_of_fraction(lo + width) < 0.0) * width
+        else:
+            offsets = (np.arange(1, sections, dtype=np.float64) * width).reshape((sections - 1,) + (1,) * len(shape))
+            below = slope_of_fraction(lo + offsets) < 0.0
+            lo = lo + np.count_nonzero(below, axis=0) * width
+        done += step_bits
     at_start = slope_0 >= 0.0
     at_end = ~at_start & (slope_1 <= 0.0)
     hi = np.where(at_start, 0.0, np.where(at_end, 1.0, lo + width))
@@ -469,8 +505,163 @@ def _box_point_local(p: FloatArray, half_extents: FloatArray) -> tuple[FloatArra
     return sd, np.where(outside[..., None], gradient_outside, gradient_inside)
 
 
-# All pairs of the six affine functions ±(a_i + t d_i) − h_i (inside-the-box pieces).
-_PAIRS_J, _PAIRS_K = np.triu_indices(6, k=1)
+#: Outside gap (m) below which :func:`_box_segment_fraction` also tries the inside minimiser:
+#: rounding of F(t*) = 0 leaves ~1e-16 × the coordinates, far below this for any scene of
+#: metres (a real gap this small changes nothing: the better candidate is kept).
+_TOUCH_TOLERANCE_M = 1e-12
+
+
+def _box_segment_fraction(a: FloatArray, d: FloatArray, h: FloatArray) -> FloatArray:
+    """Minimiser ``t*`` in [0, 1] of ``sd(a + t d)`` for a box of half extents ``h``, exact.
+
+    All arguments are (N, 3) in box coordinates. Two convex problems, both closed form:
+
+    * Outside. ``F(t) = Σ_i max(|a_i + t d_i| − h_i, 0)²`` is the squared distance
+      wherever the segment is outside the box. It is convex and C¹, and its derivative
+      ``F'(t)/2 = Σ_i (p_i − clip(p_i, −h_i, h_i)) d_i`` is non-decreasing and linear
+      between the knots {0, 1, (±h_i − a_i)/d_i}. So the minimiser is the first knot
+      where F' ≥ 0 (t = 0 when F'(0) ≥ 0), or the root of the line through the two
+      knots that bracket the sign change: exact, no search.
+    * Inside. Where F reaches 0 (the segment touches or enters the box), sd along the
+      segment is minimised inside the box, where it equals
+      ``M(t) = max_i (|a_i + t d_i| − h_i)``, the maximum of six affine functions (and
+      M ≤ sd everywhere). Per axis one of them rises (slope |d_i|) and one falls; a
+      minimum of such a maximum lies at t ∈ {0, 1} or where a rising line crosses a
+      falling one (9 pairs, the vertex of each |·| included), and a plateau of a flat
+      piece always contains such a crossing or an endpoint. Every candidate is
+      evaluated exactly and the best kept.
+
+    Ties resolve to the smallest candidate index, t = 0 first (zero-length segments give
+    t* = 0).
+    """
+    count = a.shape[0]
+    if count <= _BOX_SCALAR_ROWS:
+        rows = zip(a.tolist(), d.tolist(), h.tolist())
+        return np.array([_box_segment_fraction_scalar(*row) for row in rows], dtype=np.float64).reshape(count)
+    knots = np.zeros((count, 8))
+    knots[:, 1] = 1.0
+    moving = d != 0.0
+    # Breakpoints (±h_i − a_i)/d_i; an axis the segment does not move along has none (0).
+    np.divide(h - a, d, out=knots[:, 2:5], where=moving)
+    np.divide(-h - a, d, out=knots[:, 5:8], where=moving)
+    np.minimum(np.maximum(knots, 0.0, out=knots), 1.0, out=knots)
+    knots.sort(axis=1)
+    a3, d3, h3 = a[:, None, :], d[:, None, :], h[:, None, :]
+    p = a3 + knots[:, :, None] * d3  # (N, 8, 3)
+    outside = p - np.minimum(np.maximum(p, -h3), h3)
+    outside *= d3
+    slope = outside[..., 0] + outside[..., 1] + outside[..., 2]
+    rising = (slope < 0.0).sum(axis=1)  # index of the first knot with F' >= 0
+    rows = np.arange(count)
+    upper = np.minimum(rising, 7)
+    lower = np.maximum(rising - 1, 0)
+    t_lo, t_hi = knots[rows, lower], knots[rows, upper]
+    s_lo, s_hi = slope[rows, lower], slope[rows, upper]
+    jump = s_hi - s_lo
+    # jump > 0 wherever the sign changes between the two knots; elsewhere the fraction is 0.
+    fraction = np.minimum(np.maximum(-s_lo / np.where(jump > 0.0, jump, np.inf), 0.0), 1.0)
+    t = t_lo + (t_hi - t_lo) * fraction
+    q = a + t[:, None] * d
+    gap = q - np.minimum(np.maximum(q, -h), h)
+    # F(t) = 0 up to rounding: the segment may touch or enter the box. The inside minimiser
+    # is then a second candidate, kept only where its exact sd is lower.
+    touching = np.flatnonzero(_dot(gap, gap) <= _TOUCH_TOLERANCE_M * _TOUCH_TOLERANCE_M)
+    if touching.size:
+        a_in, d_in, h_in = a[touching], d[touching], h[touching]
+        t_in = _box_inside_fraction(a_in, d_in, h_in)
+        t_out = t[touching]
+        better = _box_sd_local(a_in + t_in[:, None] * d_in, h_in) < _box_sd_local(a_in + t_out[:, None] * d_in, h_in)
+        t[touching] = np.where(better, t_in, t_out)
+    return t
+
+
+#: Up to this many rows :func:`_box_segment_fraction` runs the same arithmetic on Python floats
+#: (:func:`_box_segment_fraction_scalar`): for one or two segments numpy's per-call overhead
+#: (about 60 array operations) costs more than the arithmetic itself.
+_BOX_SCALAR_ROWS = 2
+
+
+def _box_segment_fraction_scalar(a: Sequence[float], d: Sequence[float], h: Sequence[float]) -> float:
+    """:func:`_box_segment_fraction` for one segment, on Python floats, operation for operation.
+
+    Every operation is the IEEE-rounded counterpart of the vectorised one, in the same order,
+    so both return the same float (test_vectorised checks equality).
+    """
+    knots = [0.0, 1.0]
+    for sign in (1.0, -1.0):
+        for i in range(3):
+            value = (sign * h[i] - a[i]) / d[i] if d[i] != 0.0 else 0.0
+            knots.append(min(max(value, 0.0), 1.0))
+    knots.sort()
+    slopes = []
+    for knot in knots:
+        total = 0.0
+        for i in range(3):
+            p = a[i] + knot * d[i]
+            outside = (p - min(max(p, -h[i]), h[i])) * d[i]
+            total = outside if i == 0 else total + outside
+        slopes.append(total)
+    rising = sum(1 for slope in slopes if slope < 0.0)
+    upper, lower = min(rising, 7), max(rising - 1, 0)
+    jump = slopes[upper] - slopes[lower]
+    fraction = min(max(-slopes[lower] / (jump if jump > 0.0 else math.inf), 0.0), 1.0)
+    t = knots[lower] + (knots[upper] - knots[lower]) * fraction
+    gap_sq = 0.0
+    for i in range(3):
+        q = a[i] + t * d[i]
+        gap = q - min(max(q, -h[i]), h[i])
+        gap_sq = gap * gap if i == 0 else gap_sq + gap * gap
+    if gap_sq > _TOUCH_TOLERANCE_M * _TOUCH_TOLERANCE_M:
+        return t
+    speed = [abs(x) for x in d]
+    direction_sign = [1.0 if x >= 0.0 else -1.0 for x in d]
+    rise = [direction_sign[i] * a[i] - h[i] for i in range(3)]
+    fall = [-direction_sign[i] * a[i] - h[i] for i in range(3)]
+    candidates = [0.0, 1.0]
+    for i in range(3):
+        for j in range(3):
+            denominator = speed[i] + speed[j]
+            value = (fall[j] - rise[i]) / denominator if denominator > 0.0 else 0.0
+            candidates.append(min(max(value, 0.0), 1.0))
+    best, best_value = 0.0, math.inf
+    for candidate in candidates:
+        excess = [abs(a[i] + candidate * d[i]) - h[i] for i in range(3)]
+        value = max(max(excess[0], excess[1]), excess[2])
+        if value < best_value:
+            best, best_value = candidate, value
+
+    def box_sd(fraction: float) -> float:
+        excess = [abs(a[i] + fraction * d[i]) - h[i] for i in range(3)]
+        outside = [max(x, 0.0) for x in excess]
+        norm = math.sqrt(outside[0] * outside[0] + outside[1] * outside[1] + outside[2] * outside[2])
+        return norm + min(max(max(excess[0], excess[1]), excess[2]), 0.0)
+
+    return best if box_sd(best) < box_sd(t) else t
+
+
+def _box_inside_fraction(a: FloatArray, d: FloatArray, h: FloatArray) -> FloatArray:
+    """Minimiser in [0, 1] of ``max_i (|a_i + t d_i| − h_i)`` (see :func:`_box_segment_fraction`)."""
+    count = a.shape[0]
+    speed = np.abs(d)
+    direction_sign = np.where(d >= 0.0, 1.0, -1.0)
+    rise_intercept = direction_sign * a - h  # rising line of axis i: rise_intercept_i + speed_i t
+    fall_intercept = -direction_sign * a - h  # falling line of axis j: fall_intercept_j − speed_j t
+    denominator = speed[:, :, None] + speed[:, None, :]  # (N, i, j)
+    ok = denominator > 0.0
+    crossing = np.where(
+        ok, (fall_intercept[:, None, :] - rise_intercept[:, :, None]) / np.where(ok, denominator, 1.0), 0.0
+    )
+    candidates = np.empty((count, 11))
+    candidates[:, 0] = 0.0
+    candidates[:, 1] = 1.0
+    candidates[:, 2:] = crossing.reshape(count, 9)
+    np.clip(candidates, 0.0, 1.0, out=candidates)
+    p = a[:, None, :] + candidates[:, :, None] * d[:, None, :]
+    excess = np.abs(p) - h[:, None, :]
+    value = _max3(excess)
+    return candidates[np.arange(count), np.argmin(value, axis=1)]
+
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -514,54 +705,16 @@ class Box(Primitive):
         """Closest approach of segments to the box, exact (no iteration).
 
         ``φ(t) = sd(a + t(b − a))`` is convex (sd of a convex set is convex) and, in
-        box coordinates, piecewise simple, so its minimiser is one of finitely many
-        candidates and the best candidate is exact:
-
-        * Outside, ``φ² = Σ_active (|p_i| − h_i)²`` over the axes with
-          ``|p_i| > h_i``. The active set and signs only change where
-          ``a_i + t d_i = ±h_i``; between consecutive such breakpoints ``φ²`` is one
-          quadratic, whose clamped minimiser is a candidate (as are the breakpoints).
-        * Inside, ``sd = max_i (|p_i| − h_i)`` = the maximum of six affine functions
-          of ``t``; a minimum of such a maximum lies at ``t ∈ {0, 1}`` or where two of
-          them cross (15 pairs). Since ``sd ≥`` that maximum everywhere, with equality
-          inside, a penetrating minimiser is among those crossings.
+        box coordinates, piecewise simple (:func:`_box_segment_fraction`), so its
+        minimiser has a closed form on each piece.
         """
         a = _to_local(start, center, rotation)
         d = _direction_to_local(direction, rotation)
-        h = np.broadcast_to(half_extents, a.shape)
-        zero = np.zeros(a.shape[:-1])
-        nonzero = d != 0.0
-        inv_d = np.where(nonzero, 1.0 / np.where(nonzero, d, 1.0), 0.0)
-        # Candidates carry a leading axis so that stacked parameters (K, 3) still broadcast.
-        breakpoints = np.moveaxis(
-            np.clip(np.concatenate([(h - a) * inv_d, (-h - a) * inv_d], axis=-1), 0.0, 1.0), -1, 0
-        )
-        knots = np.sort(np.concatenate([zero[None], zero[None] + 1.0, breakpoints]), axis=0)
-        lo, hi = knots[:-1], knots[1:]
-        mid = 0.5 * (lo + hi)
-        p = a + mid[..., None] * d
-        sign = _sign_nonnegative(p)
-        active = np.abs(p) > h
-        u = np.where(active, sign * a - h, 0.0)
-        v = np.where(active, sign * d, 0.0)
-        vv = _dot(v, v)
-        ok = vv > 0.0
-        t_pieces = np.clip(np.where(ok, -_dot(u, v) / np.where(ok, vv, 1.0), mid), lo, hi)
-
-        offsets = np.concatenate([a - h, -a - h], axis=-1)
-        slopes = np.concatenate([d, -d], axis=-1)
-        dm = slopes[..., _PAIRS_J] - slopes[..., _PAIRS_K]
-        ok = dm != 0.0
-        t_cross = np.where(
-            ok, (offsets[..., _PAIRS_K] - offsets[..., _PAIRS_J]) / np.where(ok, dm, 1.0), 0.0
-        )
-        t_cross = np.moveaxis(np.clip(t_cross, 0.0, 1.0), -1, 0)
-
-        # knots[0] = 0 comes first: ties (e.g. zero-length segments) resolve to t* = 0.
-        candidates = np.concatenate([knots, t_pieces, t_cross])
-        sd = _box_sd_local(a + candidates[..., None] * d, h)
-        t = np.take_along_axis(candidates, np.argmin(sd, axis=0)[None], axis=0)[0]
-
+        if a.shape != d.shape:
+            a, d = np.broadcast_arrays(a, d)
+        h = half_extents if np.shape(half_extents) == a.shape else np.broadcast_to(half_extents, a.shape)
+        shape = a.shape[:-1]
+        t = _box_segment_fraction(a.reshape(-1, 3), d.reshape(-1, 3), h.reshape(-1, 3)).reshape(shape)
         sd, gradient = _box_point_local(a + t[..., None] * d, h)
         point = start + t[..., None] * direction
         return sd, t, point, _direction_to_world(gradient, rotation)
@@ -611,6 +764,106 @@ def _cylinder_point_local(p: FloatArray, radius: FloatArray, half_length: FloatA
     gradient_outside = (out_r[..., None] * e_rho + out_z[..., None] * e_z) / safe_norm
     gradient_inside = np.where((radial_excess >= axial_excess)[..., None], e_rho, e_z)
     return sd, np.where(outside[..., None], gradient_outside, gradient_inside)
+
+
+def _cylinder_segment_fraction(
+    a: FloatArray, d: FloatArray, radius: FloatArray, half_length: FloatArray, iterations: int
+) -> FloatArray:
+    """Minimiser ``t*`` of ``sd(a + t d)`` for the cylinder, (N, 3) local coordinates, (N,) sizes.
+
+    Fast exact case first: a segment that lies within the slab |z| ≤ h (both ends) and whose
+    closest approach to the axis line stays outside the radius is outside the cylinder
+    everywhere with sd = ρ(t) − r, so t* is that closest approach (clamped to [0, 1]). The other
+    segments take the general search (:func:`_cylinder_general_fraction`).
+    """
+    az, dz = a[:, 2], d[:, 2]
+    dd_radial = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    ad_radial = a[:, 0] * d[:, 0] + a[:, 1] * d[:, 1]
+    aa_radial = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]
+    t_side = np.minimum(np.maximum(-ad_radial / np.where(dd_radial > 0.0, dd_radial, np.inf), 0.0), 1.0)
+    rho_side_sq = aa_radial + t_side * (2.0 * ad_radial + t_side * dd_radial)
+    side_only = (
+        (np.abs(az) <= half_length) & (np.abs(az + dz) <= half_length) & (rho_side_sq > radius * radius)
+    )
+    t = t_side
+    rest = np.flatnonzero(~side_only)
+    if rest.size:
+        t[rest] = _cylinder_general_fraction(a[rest], d[rest], radius[rest], half_length[rest], iterations)
+    return t
+
+
+def _cylinder_general_fraction(
+    a: FloatArray, d: FloatArray, radius: FloatArray, half_length: FloatArray, iterations: int
+) -> FloatArray:
+    """The general search of :meth:`Cylinder._segment_kernel` (docstring there), (N, 3) -> (N,)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    dd_radial = dx * dx + dy * dy
+    ad_radial = ax * dx + ay * dy
+    aa_radial = ax * ax + ay * ay
+    minus_dz = -dz
+
+    def slope_of_fraction(t):
+        # With ρ(t)² = |a_xy|² + 2t a_xy·d_xy + t²|d_xy|², the radial rate is
+        # (a_xy·d_xy + t|d_xy|²)/ρ; on the axis 0 is a valid radial subgradient.
+        radial_dot = ad_radial + t * dd_radial
+        rho = np.sqrt(np.maximum(aa_radial + t * (ad_radial + radial_dot), 0.0))
+        z = az + t * dz
+        radial_excess = rho - radius
+        axial_excess = np.abs(z) - half_length
+        axial_rate = np.where(z >= 0.0, dz, minus_dz)
+        slope_outside = np.maximum(radial_excess, 0.0) * (
+            radial_dot / np.maximum(rho, _TINY)
+        ) + np.maximum(axial_excess, 0.0) * axial_rate
+        # Inside only the sign matters, and radial_dot has the radial rate's sign.
+        slope_inside = np.where(radial_excess >= axial_excess, radial_dot, axial_rate)
+        outside = np.maximum(radial_excess, axial_excess) > 0.0
+        return np.where(outside, slope_outside, slope_inside)
+
+    t_bisect, lo, hi = _bisect_convex(slope_of_fraction, ad_radial.shape, iterations)
+
+    # Newton on g(t) = (ρ − r)² + (|z| − h)², the squared distance to the nearer
+    # rim circle, with the rim side fixed at the bracket.
+    z_side = np.where(az + t_bisect * dz >= 0.0, 1.0, -1.0)
+    t_rim = t_bisect
+    for _ in range(RIM_NEWTON_STEPS):
+        radial_dot = ad_radial + t_rim * dd_radial
+        rho_sq = aa_radial + t_rim * (ad_radial + radial_dot)
+        rho = np.maximum(np.sqrt(np.maximum(rho_sq, 0.0)), _TINY)
+        rho_rate = radial_dot / rho
+        rho_curvature = np.maximum(dd_radial - rho_rate * rho_rate, 0.0) / rho
+        radial_excess = rho - radius
+        axial_excess = z_side * (az + t_rim * dz) - half_length
+        g_rate = radial_excess * rho_rate + axial_excess * z_side * dz
+        g_curvature = rho_rate * rho_rate + radial_excess * rho_curvature + dz * dz
+        ok = g_curvature > 0.0
+        step = np.where(ok, g_rate / np.where(ok, g_curvature, 1.0), 0.0)
+        t_rim = np.clip(t_rim - step, lo, hi)
+
+    ok = dd_radial > 0.0
+    t_side = np.where(ok, -ad_radial / np.where(ok, dd_radial, 1.0), 0.0)
+    ok = dz != 0.0
+    t_mid_plane = np.where(ok, -az / np.where(ok, dz, 1.0), 0.0)
+    candidates = [t_bisect, t_rim, t_side, t_mid_plane]
+    # ρ(t) = r + σ(a_z + t d_z) − h, squared: a quadratic α t² + 2β t + γ = 0 per σ.
+    for sigma in (1.0, -1.0):
+        c = radius - half_length + sigma * az
+        m = sigma * dz
+        alpha = dd_radial - m * m
+        beta = ad_radial - c * m
+        gamma = aa_radial - c * c
+        disc = np.sqrt(np.maximum(beta * beta - alpha * gamma, 0.0))
+        # Roots q/α and γ/q with q = −(β + sign(β)·√disc) avoid cancellation.
+        q = -(beta + np.where(beta >= 0.0, disc, -disc))
+        ok = alpha != 0.0
+        candidates.append(np.where(ok, q / np.where(ok, alpha, 1.0), 0.0))
+        ok = q != 0.0
+        candidates.append(np.where(ok, gamma / np.where(ok, q, 1.0), 0.0))
+    candidates = np.clip(np.stack(candidates), 0.0, 1.0)
+    sd = _cylinder_sd_local(a + candidates[..., None] * d, radius, half_length)
+    # Bisection result first: it wins ties, so t* = 0 for zero-length segments.
+    t = np.take_along_axis(candidates, np.argmin(sd, axis=0)[None], axis=0)[0]
+    return t
 
 
 @dataclass(frozen=True, eq=False)
@@ -676,74 +929,13 @@ class Cylinder(Primitive):
         """
         a = _to_local(start, center, rotation)
         d = _direction_to_local(direction, rotation)
-        ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-        dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
-        dd_radial = dx * dx + dy * dy
-        ad_radial = ax * dx + ay * dy
-        aa_radial = ax * ax + ay * ay
-        minus_dz = -dz
-
-        def slope_of_fraction(t):
-            # With ρ(t)² = |a_xy|² + 2t a_xy·d_xy + t²|d_xy|², the radial rate is
-            # (a_xy·d_xy + t|d_xy|²)/ρ; on the axis 0 is a valid radial subgradient.
-            radial_dot = ad_radial + t * dd_radial
-            rho = np.sqrt(np.maximum(aa_radial + t * (ad_radial + radial_dot), 0.0))
-            z = az + t * dz
-            radial_excess = rho - radius
-            axial_excess = np.abs(z) - half_length
-            axial_rate = np.where(z >= 0.0, dz, minus_dz)
-            slope_outside = np.maximum(radial_excess, 0.0) * (
-                radial_dot / np.maximum(rho, _TINY)
-            ) + np.maximum(axial_excess, 0.0) * axial_rate
-            # Inside only the sign matters, and radial_dot has the radial rate's sign.
-            slope_inside = np.where(radial_excess >= axial_excess, radial_dot, axial_rate)
-            outside = np.maximum(radial_excess, axial_excess) > 0.0
-            return np.where(outside, slope_outside, slope_inside)
-
-        t_bisect, lo, hi = _bisect_convex(slope_of_fraction, ad_radial.shape, iterations)
-
-        # Newton on g(t) = (ρ − r)² + (|z| − h)², the squared distance to the nearer
-        # rim circle, with the rim side fixed at the bracket.
-        z_side = np.where(az + t_bisect * dz >= 0.0, 1.0, -1.0)
-        t_rim = t_bisect
-        for _ in range(RIM_NEWTON_STEPS):
-            radial_dot = ad_radial + t_rim * dd_radial
-            rho_sq = aa_radial + t_rim * (ad_radial + radial_dot)
-            rho = np.maximum(np.sqrt(np.maximum(rho_sq, 0.0)), _TINY)
-            rho_rate = radial_dot / rho
-            rho_curvature = np.maximum(dd_radial - rho_rate * rho_rate, 0.0) / rho
-            radial_excess = rho - radius
-            axial_excess = z_side * (az + t_rim * dz) - half_length
-            g_rate = radial_excess * rho_rate + axial_excess * z_side * dz
-            g_curvature = rho_rate * rho_rate + radial_excess * rho_curvature + dz * dz
-            ok = g_curvature > 0.0
-            step = np.where(ok, g_rate / np.where(ok, g_curvature, 1.0), 0.0)
-            t_rim = np.clip(t_rim - step, lo, hi)
-
-        ok = dd_radial > 0.0
-        t_side = np.where(ok, -ad_radial / np.where(ok, dd_radial, 1.0), 0.0)
-        ok = dz != 0.0
-        t_mid_plane = np.where(ok, -az / np.where(ok, dz, 1.0), 0.0)
-        candidates = [t_bisect, t_rim, t_side, t_mid_plane]
-        # ρ(t) = r + σ(a_z + t d_z) − h, squared: a quadratic α t² + 2β t + γ = 0 per σ.
-        for sigma in (1.0, -1.0):
-            c = radius - half_length + sigma * az
-            m = sigma * dz
-            alpha = dd_radial - m * m
-            beta = ad_radial - c * m
-            gamma = aa_radial - c * c
-            disc = np.sqrt(np.maximum(beta * beta - alpha * gamma, 0.0))
-            # Roots q/α and γ/q with q = −(β + sign(β)·√disc) avoid cancellation.
-            q = -(beta + np.where(beta >= 0.0, disc, -disc))
-            ok = alpha != 0.0
-            candidates.append(np.where(ok, q / np.where(ok, alpha, 1.0), 0.0))
-            ok = q != 0.0
-            candidates.append(np.where(ok, gamma / np.where(ok, q, 1.0), 0.0))
-        candidates = np.clip(np.stack(candidates), 0.0, 1.0)
-        sd = _cylinder_sd_local(a + candidates[..., None] * d, radius, half_length)
-        # Bisection result first: it wins ties, so t* = 0 for zero-length segments.
-        t = np.take_along_axis(candidates, np.argmin(sd, axis=0)[None], axis=0)[0]
-
+        if a.shape != d.shape:
+            a, d = np.broadcast_arrays(a, d)
+        shape = a.shape[:-1]
+        t = _cylinder_segment_fraction(
+            a.reshape(-1, 3), d.reshape(-1, 3),
+            np.broadcast_to(radius, shape).reshape(-1), np.broadcast_to(half_length, shape).reshape(-1), iterations,
+        ).reshape(shape)
         sd, gradient = _cylinder_point_local(a + t[..., None] * d, radius, half_length)
         point = start + t[..., None] * direction
         return sd, t, point, _direction_to_world(gradient, rotation)
@@ -870,6 +1062,45 @@ class Capsule(Primitive):
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Capsule:
         return cls(**_read_fields(d, cls.type_name, ("start_m", "end_m", "radius_m")))
+
+
+def compute_segment_segment_distance(
+    start: FloatArray, direction: FloatArray, axis_start: FloatArray, axis_end: FloatArray
+) -> FloatArray:
+    """Distance only between segments ``start + s·direction`` and ``axis_start–axis_end`` (broadcast).
+
+    The candidates of :meth:`Capsule._segment_kernel` without the closest points and the
+    gradient: a cheap exact distance, e.g. for bounding-volume culling.
+    """
+    axis = axis_end - axis_start
+    r = start - axis_start
+    aa = _dot(direction, direction)
+    ee = _dot(axis, axis)
+    ae = _dot(direction, axis)
+    ar = _dot(direction, r)
+    er = _dot(axis, r)
+    denom = aa * ee - ae * ae
+    safe = np.where(denom > 0.0, denom, np.inf)
+    safe_aa = np.where(aa > 0.0, aa, np.inf)
+    safe_ee = np.where(ee > 0.0, ee, np.inf)
+    zeros = np.zeros_like(denom)
+    ones = zeros + 1.0
+    s_candidates = np.stack([
+        zeros,
+        ones,
+        np.minimum(np.maximum(-ar / safe_aa, 0.0), 1.0),
+        np.minimum(np.maximum((ae - ar) / safe_aa, 0.0), 1.0),
+        np.minimum(np.maximum((ae * er - ar * ee) / safe, 0.0), 1.0),
+    ])
+    t_candidates = np.stack([
+        np.minimum(np.maximum(er / safe_ee, 0.0), 1.0),
+        np.minimum(np.maximum((er + ae) / safe_ee, 0.0), 1.0),
+        zeros,
+        ones,
+        np.minimum(np.maximum((aa * er - ae * ar) / safe, 0.0), 1.0),
+    ])
+    gaps = (r + s_candidates[..., None] * direction) - t_candidates[..., None] * axis
+    return np.sqrt(np.min(_dot(gaps, gaps), axis=0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -109,13 +109,49 @@ class SerialChainKinematics:
         self.axes: np.ndarray = np.array(axes)
         self.hand_rotation_in_last: np.ndarray = np.array(hand_frame.placement.rotation)
         self.hand_translation_in_last_m: np.ndarray = np.array(hand_frame.placement.translation)
+        self._build_constants()
+
+    def _build_constants(self) -> None:
+        """Constant parts of the joint transforms (see :meth:`compute_state`)."""
+        count = self.joint_count
+        # Rodrigues: Rot(a, q) = I + sin q K + (1 − cos q) K², K = [a]x. The local transform of
+        # joint k, [P_k Rot(a_k, q_k), t_k; 0 1], is then constant + cos q · C + sin q · S.
+        constant = np.zeros((count, 4, 4))
+        cosine = np.zeros((count, 4, 4))
+        sine = np.zeros((count, 4, 4))
+        for k in range(count):
+            x, y, z = self.axes[k]
+            skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+            skew_sq = skew @ skew
+            placement = self.placement_rotations[k]
+            constant[k, :3, :3] = placement @ (np.eye(3) + skew_sq)
+            cosine[k, :3, :3] = -placement @ skew_sq
+            sine[k, :3, :3] = placement @ skew
+            constant[k, :3, 3] = self.placement_translations_m[k]
+            constant[k, 3, 3] = 1.0
+        self._constant = constant
+        self._cosine = cosine
+        self._sine = sine
+        hand = np.eye(4)
+        hand[:3, :3] = self.hand_rotation_in_last
+        hand[:3, 3] = self.hand_translation_in_last_m
+        self._hand = hand
+        self._axes_column = self.axes[:, :, None].copy()  # (n, 3, 1)
+        self._preceding = (np.arange(count)[None, :] < np.arange(count + 1)[:, None]).astype(float)  # (n+1, n)
 
     def set_hand_translation(self, translation_m: np.ndarray) -> None:
         """Move the hand frame (tool length change) in the last joint frame."""
         self.hand_translation_in_last_m = np.asarray(translation_m, dtype=float).copy()
+        self._build_constants()
 
     def compute_state(self, configurations: np.ndarray) -> ChainState:
-        """Forward kinematics of a batch.
+        r"""Forward kinematics of a batch.
+
+        The local transforms of all joints are built at once,
+        :math:`L_k(q_k) = A_k + \cos q_k\, C_k + \sin q_k\, S_k` (4 × 4, constants from
+        :meth:`_build_constants`), then chained, :math:`T_k = T_{k-1} L_k`: one batched 4 × 4
+        product per joint. Joint k's origin is the translation of T_k and its axis
+        :math:`R_k a_k` (a rotation about an axis moves neither its origin nor the axis).
 
         Args:
             configurations: Joint angles in rad, shape (B, n).
@@ -124,20 +160,17 @@ class SerialChainKinematics:
             The chain state of every configuration.
         """
         q = np.atleast_2d(np.asarray(configurations, dtype=float))
-        batch = q.shape[0]
-        rotation = np.broadcast_to(np.eye(3), (batch, 3, 3))
-        position = np.zeros((batch, 3))
-        origins = np.empty((batch, self.joint_count, 3))
-        world_axes = np.empty((batch, self.joint_count, 3))
-        for k in range(self.joint_count):
-            position = position + rotation @ self.placement_translations_m[k]
-            rotation = rotation @ self.placement_rotations[k]
-            origins[:, k] = position
-            world_axes[:, k] = rotation @ self.axes[k]
-            rotation = rotation @ _rotation_about_axes(self.axes[k], q[:, k])
-        hand_position = position + rotation @ self.hand_translation_in_last_m
-        hand_rotation = rotation @ self.hand_rotation_in_last
-        return ChainState(origins, world_axes, hand_position, hand_rotation)
+        cos_q = np.cos(q)[:, :, None, None]
+        sin_q = np.sin(q)[:, :, None, None]
+        local = self._constant + cos_q * self._cosine + sin_q * self._sine  # (B, n, 4, 4)
+        chain = np.empty_like(local)
+        chain[:, 0] = local[:, 0]
+        for k in range(1, self.joint_count):
+            np.matmul(chain[:, k - 1], local[:, k], out=chain[:, k])
+        hand = chain[:, -1] @ self._hand
+        origins = chain[:, :, :3, 3].copy()
+        world_axes = (chain[:, :, :3, :3] @ self._axes_column)[..., 0]
+        return ChainState(origins, world_axes, hand[:, :3, 3].copy(), hand[:, :3, :3].copy())
 
     def compute_link_point_jacobians(self, state: ChainState) -> np.ndarray:
         """Positional Jacobians of every link point ``P[0..n]``.
@@ -152,12 +185,17 @@ class SerialChainKinematics:
             Jacobians in world axes, shape (B, n+1, 3, n).
         """
         points = state.link_points_m  # (B, n+1, 3)
-        lever = points[:, :, None, :] - state.joint_origins_m[:, None, :, :]  # (B, n+1, n, 3)
-        columns = np.cross(state.joint_axes[:, None, :, :], lever)  # (B, n+1, n, 3)
-        point_index = np.arange(self.joint_count + 1)[:, None]
-        joint_index = np.arange(self.joint_count)[None, :]
-        columns = columns * (joint_index < point_index)[None, :, :, None]
-        return np.swapaxes(columns, 2, 3)
+        origins = state.joint_origins_m  # (B, n, 3)
+        axes = state.joint_axes
+        batch = points.shape[0]
+        # Components of a_j × (P_i − o_j) as (B, n+1, n) arrays, masked to the preceding joints.
+        lever = [points[:, :, None, c] - origins[:, None, :, c] for c in range(3)]
+        ax, ay, az = (axes[:, None, :, c] * self._preceding for c in range(3))
+        jacobians = np.empty((batch, self.joint_count + 1, 3, self.joint_count))
+        np.subtract(ay * lever[2], az * lever[1], out=jacobians[:, :, 0, :])
+        np.subtract(az * lever[0], ax * lever[2], out=jacobians[:, :, 1, :])
+        np.subtract(ax * lever[1], ay * lever[0], out=jacobians[:, :, 2, :])
+        return jacobians
 
     @staticmethod
     def compute_hand_angular_jacobian(state: ChainState) -> np.ndarray:

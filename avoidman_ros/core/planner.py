@@ -10,7 +10,10 @@ among those a *reachable* sequence (000 §II, Fig. 2). This module provides:
   call (one, in the seeds' real-time "1-step GA", ALGORITHMS §4), with niching by clearing
   (Pétrowski 1996) so that several peaks survive (the AMSIP landscape is multi-peaked, 000 Fig. 9).
 * :func:`compute_reachable_sequence`: dynamic programming over layered candidate nodes with the
-  joint-speed reachability constraint and the collision (S < 0) exclusion (000 §II).
+  joint-speed reachability constraint, the collision (S < 0) exclusion (000 §II) and, lazily,
+  a transition test on the edges: :func:`compute_transition_clearances` rejects an edge whose
+  joint-space motion brings an intermediate link into contact, so consecutive configurations
+  are connected by a motion the arm can get through, not only fast enough.
 * :class:`ImaginaryManipulatorPlanner`: one GA population per future index i, fitness = AMSIP of
   the closed-form IK configuration (core/ik.py), all populations evaluated in one batch.
 * :class:`PathPlanner`: the offline p = ∞ baseline (000 §VI–VII-B): dense candidates at every
@@ -103,11 +106,18 @@ class ReachableSequence:
         indices: Chosen node index at each level 0..depth−1.
         total_score: Sum of the chosen nodes' scores (−inf when depth = 0).
         depth: Number of consecutive levels, from the first, that some sequence reaches.
+        checked_transitions: Edges the transition check was asked about (0 without a check).
+        rejected_transitions: Of those, the edges it rejected.
+        budget_exhausted: The edge-check budget ran out; the sequence is the best over the
+            edges checked so far (see :func:`compute_reachable_sequence`).
     """
 
     indices: tuple[int, ...]
     total_score: float
     depth: int
+    checked_transitions: int = 0
+    rejected_transitions: int = 0
+    budget_exhausted: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -639,15 +649,25 @@ def _compute_transitions_dense(
     previous_values: np.ndarray,
     configurations: np.ndarray,
     steps: np.ndarray,
+    blocked: tuple[np.ndarray, np.ndarray] | None = None,
+    labels: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Best reachable predecessor of every node, all pairs (small levels)."""
+    """Best reachable predecessor of every node, all pairs (small levels).
+
+    ``blocked`` = (predecessor indices, node indices) of edges excluded besides the speed test;
+    ``labels`` = (predecessor labels, node labels): an edge must join equal labels.
+    """
     # Joint by joint keeps the memory at k_{i-1} × k_i whatever n.
     reach = np.broadcast_to(np.isfinite(previous_values)[:, None], (previous_values.size, configurations.shape[0]))
+    if labels is not None:
+        reach = reach & (labels[0][:, None] == labels[1][None, :])
     for joint in range(configurations.shape[1]):
         reach = reach & (
             np.abs(configurations[None, :, joint] - previous_configurations[:, None, joint]) <= steps[joint]
         )
     candidates = np.where(reach, previous_values[:, None], -np.inf)
+    if blocked is not None and blocked[0].size:
+        candidates[blocked[0], blocked[1]] = -np.inf
     best_previous = np.argmax(candidates, axis=0)
     return candidates[best_previous, np.arange(configurations.shape[0])], best_previous
 
@@ -658,12 +678,15 @@ def _compute_transitions_hashed(
     configurations: np.ndarray,
     steps: np.ndarray,
     hash_joints: np.ndarray,
+    blocked: tuple[np.ndarray, np.ndarray] | None = None,
+    labels: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Same as the dense transition, enumerating only pairs in neighbouring hash cells.
 
     With cells of one step per hashed joint, :math:`|\\Delta q_j| \\le s_j` implies the cell indices
     differ by at most one, so the 3^h neighbouring cells hold every reachable predecessor: exact.
-    Ties go to the lowest predecessor index, as in the dense transition.
+    Ties go to the lowest predecessor index, as in the dense transition. ``blocked`` and
+    ``labels`` as in :func:`_compute_transitions_dense`.
     """
     count = configurations.shape[0]
     best_value = np.full(count, -np.inf)
@@ -691,6 +714,9 @@ def _compute_transitions_hashed(
     sorted_values = previous_values[sorted_index]
     previous_columns = np.ascontiguousarray(previous_configurations[sorted_index].T)  # (n, K_alive)
     columns = np.ascontiguousarray(configurations.T)  # (n, K)
+    blocked_keys = None
+    if blocked is not None and blocked[0].size:
+        blocked_keys = np.unique(blocked[0].astype(np.int64) * count + blocked[1])
     for offset in itertools.product((-1, 0, 1), repeat=hash_joints.size):
         keys = cell_key(cells + np.asarray(offset, dtype=np.int64))
         left = np.searchsorted(sorted_keys, keys, side="left")
@@ -709,6 +735,10 @@ def _compute_transitions_hashed(
         within = np.ones(total, dtype=bool)
         for joint in range(columns.shape[0]):
             within &= np.abs(columns[joint][next_index] - previous_columns[joint][position]) <= steps[joint]
+        if blocked_keys is not None:
+            within &= ~np.isin(sorted_index[position].astype(np.int64) * count + next_index, blocked_keys)
+        if labels is not None:
+            within &= labels[0][sorted_index[position]] == labels[1][next_index]
         values = np.where(within, sorted_values[position], -np.inf)
         run_best = np.maximum.reduceat(values, run_starts)
         # First position reaching the run's best = lowest predecessor index among the ties.
@@ -739,6 +769,16 @@ def _choose_hash_joints(
     return np.sort(chosen[span[chosen] > 1.0])
 
 
+#: Signature of a transition (edge) test: ``(levels (E,), starts (E, n), ends (E, n)) -> passable
+#: (E,)``. ``levels[e]`` is the index of the level edge e enters (0: from the root); one call checks
+#: the edges of all levels of a round (one batch, one FK).
+TransitionCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+#: The lazy edge search of :func:`compute_reachable_sequence` verifies, in round r = 0, 1, ...,
+#: the sequences ending at the best min(2^r, this) nodes of the deepest level in one batch.
+TRANSITION_BATCH_MAX = 16
+
+
 def compute_reachable_sequence(
     root_configuration: np.ndarray,
     level_configurations: Sequence[np.ndarray],
@@ -746,19 +786,36 @@ def compute_reachable_sequence(
     max_joint_steps: np.ndarray,
     minimum_score: float = 0.0,
     hash_joint_count: int = 3,
+    transition_check: TransitionCheck | None = None,
+    max_transition_checks: int | None = None,
+    root_branch: int | None = None,
+    level_branches: Sequence[np.ndarray] | None = None,
 ) -> ReachableSequence:
     """Best reachable sequence through layered nodes (000 §II): DP over the levels.
 
     Level 0 follows the root (the current configuration). A node of level i can follow a node of
     level i−1 if every joint moves by at most its step bound, :math:`|q_{b,j} - q_{a,j}| \\le
-    \\Delta_{i,j}` (the actual joint values: the arm must really travel that far). Nodes whose
-    score is below ``minimum_score`` (S < 0 is a collision, 000 §II) or not finite are excluded.
-    Among the sequences that reach the deepest level, the one of highest total score wins; so a
-    sequence through the best first node that leads only into collisions later is not chosen.
+    \\Delta_{i,j}` (the actual joint values: the arm must really travel that far), and, with a
+    ``transition_check``, if that check passes the edge (e.g. the motion between the two
+    configurations does not collide, :func:`compute_transition_clearances`), and, with branch
+    labels, if both lie on the same IK branch. Nodes whose score is
+    below ``minimum_score`` (S < 0 is a collision, 000 §II) or not finite are excluded. Among the
+    sequences that reach the deepest level, the one of highest total score wins; so a sequence
+    through the best first node that leads only into collisions later is not chosen.
 
     Transitions are vectorised over all node pairs for small levels; for large ones (the offline
     planner's thousands of candidates per sample) the pairs are enumerated through a spatial hash
     on ``hash_joint_count`` joints, which gives the same result.
+
+    Edge checks are lazy (as in Lazy PRM, Bohlin & Kavraki 2000): checking every speed-feasible
+    edge is far too costly (thousands per control period), but only the edges of the chosen
+    sequence matter. The DP first runs with unchecked edges passable; the edges of the best
+    sequences found are checked in one batch (round r checks the sequences ending at the best
+    min(2^r, :data:`TRANSITION_BATCH_MAX`) deepest nodes), failed edges are excluded, and the DP
+    is rerun from the first level that lost an edge, until the best sequence has only checked,
+    passable edges. Since excluding edges can only lower the optimum, that sequence is optimal
+    (deepest, then highest total) over the passable edges: the same depth and total as checking
+    every edge up front. Each edge is checked at most once per call.
 
     Args:
         root_configuration: ``(n,)`` configuration before level 0.
@@ -768,9 +825,20 @@ def compute_reachable_sequence(
             (e.g. :math:`v_{max,j}\\,\\hat t`).
         minimum_score: Nodes scoring below this are excluded.
         hash_joint_count: Joints used by the spatial hash of large levels (0 = always dense).
+        transition_check: Optional edge test, see :data:`TransitionCheck`; None = every
+            speed-feasible edge is passable (the speed test alone).
+        max_transition_checks: Budget of edge checks per call (None: unlimited). When the next
+            round would exceed it, the search stops and returns the deepest, then best, sequence
+            over the edges already checked passable (``budget_exhausted``): still a sequence the
+            check passed, possibly shallower or worse than the optimum.
+        root_branch: IK branch of the root; with ``level_branches`` (per level, ``(k_i,)`` int
+            branches of the nodes) an edge must keep the branch. Checked for every pair (cheap),
+            before any transition check.
+        level_branches: See ``root_branch``; both or neither.
 
     Returns:
-        The chosen :class:`ReachableSequence` (ties: lowest node index).
+        The chosen :class:`ReachableSequence` (ties: lowest node index, for the edges known when
+        the search stopped).
     """
     levels = len(level_configurations)
     if len(level_scores) != levels:
@@ -779,50 +847,169 @@ def compute_reachable_sequence(
     n = root.shape[1]
     steps = np.asarray(max_joint_steps, dtype=float)
     steps = np.broadcast_to(steps, (levels, n)) if steps.ndim == 1 else steps.reshape(levels, n)
+    configurations = [np.asarray(c, dtype=float).reshape(-1, n) for c in level_configurations]
+    scores = [np.asarray(v, dtype=float).reshape(-1) for v in level_scores]
+    allowed = [np.isfinite(v) & (v >= minimum_score) for v in scores]
+    if (root_branch is None) != (level_branches is None):
+        raise ValueError("give both root_branch and level_branches, or neither")
+    branches = None
+    if level_branches is not None:
+        if len(level_branches) != levels:
+            raise ValueError("level_branches must have one array per level")
+        branches = [np.array([int(root_branch)])] + [
+            np.asarray(b, dtype=int).reshape(configurations[i].shape[0]) for i, b in enumerate(level_branches)
+        ]
+    # Position of each node among its level's allowed nodes (the transitions see only those).
+    allowed_position = [np.cumsum(a) - 1 for a in allowed]
 
-    previous_configurations = root
-    previous_values = np.zeros(1)
+    values: list[np.ndarray] = []  # per DP level reached: (k_i,) best total, −inf if unreachable
     back_pointers: list[np.ndarray] = []
-    final_values = np.zeros(0)
-    for level in range(levels):
-        configurations = np.asarray(level_configurations[level], dtype=float).reshape(-1, n)
-        scores = np.asarray(level_scores[level], dtype=float).reshape(-1)
-        allowed = np.isfinite(scores) & (scores >= minimum_score)
-        configurations_allowed = configurations[allowed]
-        if configurations_allowed.shape[0] == 0:
+    verified: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # passable edges
+    blocked: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # failed edges
+
+    def run_from(start: int) -> None:
+        del values[start:], back_pointers[start:]
+        for level in range(start, levels):
+            if level > 0 and len(values) < level:
+                return
+            previous_configurations = root if level == 0 else configurations[level - 1]
+            previous_values = np.zeros(1) if level == 0 else values[level - 1]
+            configurations_allowed = configurations[level][allowed[level]]
+            if configurations_allowed.shape[0] == 0:
+                return
+            excluded = None
+            if blocked[level]:
+                pairs = np.array(sorted(blocked[level]), dtype=int).reshape(-1, 2)
+                excluded = (pairs[:, 0], allowed_position[level][pairs[:, 1]])
+            labels = None
+            if branches is not None:
+                labels = (branches[level], branches[level + 1][allowed[level]])
+            hash_joints = np.zeros(0, dtype=int)
+            if hash_joint_count > 0 and previous_values.size * configurations_allowed.shape[0] > DENSE_TRANSITION_PAIRS:
+                hash_joints = _choose_hash_joints(
+                    previous_configurations, configurations_allowed, steps[level], hash_joint_count
+                )
+            if hash_joints.size:
+                best_value, best_allowed = _compute_transitions_hashed(
+                    previous_configurations,
+                    previous_values,
+                    configurations_allowed,
+                    steps[level],
+                    hash_joints,
+                    excluded,
+                    labels,
+                )
+            else:
+                best_value, best_allowed = _compute_transitions_dense(
+                    previous_configurations, previous_values, configurations_allowed, steps[level], excluded, labels
+                )
+            level_values = np.full(configurations[level].shape[0], -np.inf)
+            level_values[allowed[level]] = np.where(
+                np.isfinite(best_value), best_value + scores[level][allowed[level]], -np.inf
+            )
+            best_previous = np.zeros(configurations[level].shape[0], dtype=int)
+            best_previous[allowed[level]] = best_allowed
+            if not np.any(np.isfinite(level_values)):
+                return
+            values.append(level_values)
+            back_pointers.append(best_previous)
+
+    def backtrack(index: int) -> list[int]:
+        indices = [index]
+        for level in range(len(back_pointers) - 1, 0, -1):
+            indices.append(int(back_pointers[level][indices[-1]]))
+        return indices[::-1]
+
+    def edges_of(indices: list[int]) -> list[tuple[int, int, int]]:
+        return [(level, 0 if level == 0 else indices[level - 1], indices[level]) for level in range(len(indices))]
+
+    checked = rejected = 0
+
+    def result(indices: Sequence[int], total: float, exhausted: bool = False) -> ReachableSequence:
+        return ReachableSequence(
+            indices=tuple(int(i) for i in indices),
+            total_score=float(total) if indices else -np.inf,
+            depth=len(indices),
+            checked_transitions=checked,
+            rejected_transitions=rejected,
+            budget_exhausted=exhausted,
+        )
+
+    start = 0
+    check_round = 0
+    while True:
+        run_from(start)
+        depth = len(back_pointers)
+        if depth == 0:
+            return result((), -np.inf)
+        final_values = values[depth - 1]
+        best = backtrack(int(np.argmax(final_values)))
+        unknown_best = [e for e in edges_of(best) if (e[1], e[2]) not in verified[e[0]]]
+        if transition_check is None or not unknown_best:
+            return result(best, final_values[best[-1]])
+        remaining = None if max_transition_checks is None else max_transition_checks - checked
+        if remaining is not None and remaining < len(unknown_best):
+            # Out of budget: the best sequence over the edges known to be passable.
+            indices, total = _compute_verified_sequence(scores, allowed, verified)
+            return result(indices, total, exhausted=True)
+        # This round's batch: the unknown edges of the sequences to the best few deepest nodes.
+        batch = min(2**check_round, TRANSITION_BATCH_MAX)
+        ends = np.argsort(-final_values, kind="stable")[:batch]
+        ends = ends[np.isfinite(final_values[ends])]
+        unknown: dict[tuple[int, int, int], None] = dict.fromkeys(unknown_best)
+        for end in ends[1:]:
+            for edge in edges_of(backtrack(int(end))):
+                if (edge[1], edge[2]) not in verified[edge[0]]:
+                    unknown[edge] = None
+        edges = list(unknown)  # the best sequence's edges first
+        if remaining is not None:
+            edges = edges[:remaining]
+        edge_levels = np.array([edge[0] for edge in edges], dtype=int)
+        starts = np.array([(root[0] if level == 0 else configurations[level - 1][a]) for level, a, _ in edges])
+        finals = np.array([configurations[level][b] for level, _, b in edges])
+        passable = np.asarray(transition_check(edge_levels, starts, finals), dtype=bool).reshape(len(edges))
+        checked += len(edges)
+        rejected += int(np.count_nonzero(~passable))
+        for (level, previous_index, index), ok in zip(edges, passable):
+            (verified if ok else blocked)[level].add((previous_index, index))
+        if not any(not ok for edge, ok in zip(edges, passable) if edge in unknown_best):
+            # The best sequence passed: still optimal after excluding the others' failed edges.
+            return result(best, final_values[best[-1]])
+        start = min(edge[0] for edge, ok in zip(edges, passable) if not ok)
+        check_round += 1
+
+
+def _compute_verified_sequence(
+    scores: Sequence[np.ndarray], allowed: Sequence[np.ndarray], verified: Sequence[set[tuple[int, int]]]
+) -> tuple[list[int], float]:
+    """Deepest, then best, sequence using only the given (checked, passable) edges: a sparse DP.
+
+    Ties go to the lowest predecessor, then the lowest final node index, as in the dense DP.
+    """
+    previous_values = {0: 0.0}  # the root
+    back_pointers: list[dict[int, int]] = []
+    final: dict[int, float] = {}
+    for level, edges in enumerate(verified):
+        level_values: dict[int, float] = {}
+        pointers: dict[int, int] = {}
+        for previous_index, index in sorted(edges):
+            if previous_index not in previous_values or not allowed[level][index]:
+                continue
+            value = previous_values[previous_index] + float(scores[level][index])
+            if index not in level_values or value > level_values[index]:
+                level_values[index], pointers[index] = value, previous_index
+        if not level_values:
             break
-        hash_joints = np.zeros(0, dtype=int)
-        if hash_joint_count > 0 and previous_values.size * configurations_allowed.shape[0] > DENSE_TRANSITION_PAIRS:
-            hash_joints = _choose_hash_joints(
-                previous_configurations, configurations_allowed, steps[level], hash_joint_count
-            )
-        if hash_joints.size:
-            best_value, best_allowed = _compute_transitions_hashed(
-                previous_configurations, previous_values, configurations_allowed, steps[level], hash_joints
-            )
-        else:
-            best_value, best_allowed = _compute_transitions_dense(
-                previous_configurations, previous_values, configurations_allowed, steps[level]
-            )
-        values = np.full(configurations.shape[0], -np.inf)
-        values[allowed] = np.where(np.isfinite(best_value), best_value + scores[allowed], -np.inf)
-        best_previous = np.zeros(configurations.shape[0], dtype=int)
-        best_previous[allowed] = best_allowed
-        if not np.any(np.isfinite(values)):
-            break
-        back_pointers.append(best_previous)
-        previous_configurations, previous_values = configurations, values
-        final_values = values
-    depth = len(back_pointers)
-    if depth == 0:
-        return ReachableSequence(indices=(), total_score=-np.inf, depth=0)
-    index = int(np.argmax(final_values))
-    total = float(final_values[index])
+        back_pointers.append(pointers)
+        previous_values = final = level_values
+    if not back_pointers:
+        return [], -np.inf
+    best_value = max(final.values())
+    index = min(i for i, v in final.items() if v == best_value)
     indices = [index]
-    for level in range(depth - 1, 0, -1):
-        index = int(back_pointers[level][index])
-        indices.append(index)
-    return ReachableSequence(indices=tuple(reversed(indices)), total_score=total, depth=depth)
+    for level in range(len(back_pointers) - 1, 0, -1):
+        indices.append(back_pointers[level][indices[-1]])
+    return indices[::-1], best_value
 
 
 # ==============================================================================================
@@ -911,6 +1098,75 @@ def _evaluate_feasible(
     return amsip
 
 
+def compute_transition_clearances(
+    robot: Robot,
+    evaluator: AmsipEvaluator,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    sample_count: int,
+    chunk_size: int = 8192,
+) -> np.ndarray:
+    """Smallest clearance along straight joint-space transitions, sampled at interior points.
+
+    The transition from configuration a to b is the segment :math:`q(s) = a + s (b - a)` sampled
+    at :math:`s = k / (M + 1)`, k = 1..M (the end points are the DP nodes, scored on their own).
+    All edges × samples go through one batched FK + :meth:`ObstaclePotential.compute_clearances`
+    of the evaluator (its obstacles, link radius and links: the intermediate links 1..n−1).
+
+    What the segment stands for. The controllers keep the hand on :math:`r_d(t)` and steer only
+    the redundancy joints, so the arm does not follow this segment: at interior samples the hand
+    of q(s) is off the path (the FK image of interpolated joints, not an interpolated target).
+    For links 1..j moved by the redundancy joints alone the segment is the right proxy of the
+    sweep (those joints are driven towards :math:`q_d` along nearly straight lines); the distal
+    intermediate links follow the hand, and for them it is a proxy that holds only while both ends
+    lie on the same IK branch. Across a branch change it is wrong: the segment flips the last
+    joints (e.g. :math:`q_n` through 0 on the planar arm) with the hand swung off the path, which
+    an arm tracking the hand cannot do away from the singular configuration joining the branches.
+    Measured on planar_af (t = 13.8 s): such a segment from the arm (branch 1) to a q_d on branch 0
+    clears the object by 0.18 m (64 samples), while moving the redundancy joints to that q_d on
+    the arm's own branch with the hand on the path puts link 3 0.50 m deep in the object. Hence
+    the on-line planner's default ``allow_branch_changes=False``. The hand link n is not checked
+    (it touches the working surface by design). Interpolating the redundancy parameters and the
+    target and solving the IK at each sample (hand on the path) is the closer model within a
+    branch, but it is undefined where the IK has no solution; tried on planar_af it did not
+    do better than this segment, so it is not used. Sampling is a necessary condition only: an
+    obstacle thinner than the sweep between two samples (about
+    :math:`\\max_j |\\Delta q_j| / (M + 1)` of joint motion) can be missed.
+
+    Args:
+        robot: The manipulator.
+        evaluator: AMSIP evaluator whose obstacle potential defines obstacles, radius and links.
+        starts: ``(E, n)`` start configurations a, rad.
+        ends: ``(E, n)`` end configurations b, rad.
+        sample_count: M ≥ 0 interior samples per edge (0: no samples, +inf returned).
+        chunk_size: Largest FK batch, to bound the memory.
+
+    Returns:
+        ``(E,)`` smallest clearance in m of any checked link at any interior sample (negative =
+        penetration); +inf with no samples or no obstacles.
+    """
+    n = robot.nq
+    starts = np.asarray(starts, dtype=float).reshape(-1, n)
+    ends = np.asarray(ends, dtype=float).reshape(-1, n)
+    if starts.shape != ends.shape:
+        raise ValueError(f"starts {starts.shape} and ends {ends.shape} differ")
+    edge_count = starts.shape[0]
+    result = np.full(edge_count, np.inf)
+    if sample_count < 0:
+        raise ValueError(f"sample_count must be >= 0, got {sample_count}")
+    if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
+        return result
+    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
+    edges_per_chunk = max(1, chunk_size // sample_count)
+    for first in range(0, edge_count, edges_per_chunk):
+        a, b = starts[first : first + edges_per_chunk], ends[first : first + edges_per_chunk]
+        samples = a[:, None, :] + fractions[None, :, None] * (b - a)[:, None, :]  # (e, M, n)
+        state = robot.compute_chain_state(samples.reshape(-1, n))
+        per_link = evaluator.obstacle_potential.compute_clearances(state).minimum_per_link()  # (e·M, L)
+        result[first : first + a.shape[0]] = per_link.reshape(a.shape[0], -1).min(axis=-1)
+    return result
+
+
 # ==============================================================================================
 # On-line planner: imaginary manipulators (000 §VI, 001 §3)
 # ==============================================================================================
@@ -928,6 +1184,14 @@ class RedundancyPlanner(abc.ABC):
         link_weights: Optional AMSI weights a_i, (n−1,).
         speed_margin: Fraction of the joint speed limits the reachability test allows (≤ 1 keeps
             headroom for the tracking feedback).
+        transition_samples: Interior samples M of the straight joint-space transition between
+            consecutive sequence elements; an edge is rejected if a sample has an intermediate
+            link within ``transition_clearance_m`` of an obstacle (0: no transition check, the
+            speed test alone). See :func:`compute_transition_clearances`.
+        transition_clearance_m: An edge passes if all its samples clear the obstacles by more
+            than this, m (0: no contact).
+        max_transition_checks: Edge checks allowed per DP (None: unlimited), see
+            :func:`compute_reachable_sequence`.
     """
 
     robot: Robot
@@ -937,6 +1201,9 @@ class RedundancyPlanner(abc.ABC):
     joint_limit_barrier: JointLimitBarrier | None
     link_weights: np.ndarray | None
     speed_margin: float
+    transition_samples: int
+    transition_clearance_m: float
+    max_transition_checks: int | None
 
     def __init__(
         self,
@@ -947,6 +1214,9 @@ class RedundancyPlanner(abc.ABC):
         joint_limit_barrier: JointLimitBarrier | None,
         link_weights: np.ndarray | None,
         speed_margin: float,
+        transition_samples: int = 0,
+        transition_clearance_m: float = 0.0,
+        max_transition_checks: int | None = None,
     ) -> None:
         self.robot = robot
         self.parametrization = make_redundancy_parametrization(robot) if parametrization is None else parametrization
@@ -959,6 +1229,15 @@ class RedundancyPlanner(abc.ABC):
         if not speed_margin > 0.0:
             raise ValueError(f"speed_margin must be > 0, got {speed_margin}")
         self.speed_margin = float(speed_margin)
+        if int(transition_samples) != transition_samples or transition_samples < 0:
+            raise ValueError(f"transition_samples must be an integer >= 0, got {transition_samples}")
+        self.transition_samples = int(transition_samples)
+        if not np.isfinite(transition_clearance_m):
+            raise ValueError(f"transition_clearance_m must be finite, got {transition_clearance_m}")
+        self.transition_clearance_m = float(transition_clearance_m)
+        if max_transition_checks is not None and max_transition_checks < 1:
+            raise ValueError(f"max_transition_checks must be >= 1 or None, got {max_transition_checks}")
+        self.max_transition_checks = None if max_transition_checks is None else int(max_transition_checks)
         self._evaluators = _EvaluatorCache(self._build_evaluator)
 
     def _build_evaluator(self, obstacles: tuple[Primitive, ...]) -> AmsipEvaluator:
@@ -969,6 +1248,39 @@ class RedundancyPlanner(abc.ABC):
     def compute_evaluator(self, obstacles: Sequence[Primitive]) -> AmsipEvaluator:
         """AMSIP evaluator for the obstacles (cached while the same primitives are passed)."""
         return self._evaluators.get(obstacles)
+
+    def make_transition_check(
+        self, evaluators: AmsipEvaluator | Callable[[int], AmsipEvaluator]
+    ) -> TransitionCheck | None:
+        """The DP edge test of :func:`compute_reachable_sequence`, or None when disabled.
+
+        Args:
+            evaluators: The evaluator of the obstacles (all levels), or ``level -> evaluator``.
+
+        Returns:
+            ``(levels, starts, ends) -> passable``: True where every interior sample clears the
+            obstacles by more than :attr:`transition_clearance_m`; None if
+            :attr:`transition_samples` is 0 or there are no obstacles.
+        """
+        if self.transition_samples == 0:
+            return None
+        if not callable(evaluators) and len(evaluators.obstacle_potential.obstacles) == 0:
+            return None  # nothing to hit
+
+        def check(levels: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+            if not callable(evaluators):
+                clearances = compute_transition_clearances(self.robot, evaluators, starts, ends, self.transition_samples)
+                return clearances > self.transition_clearance_m
+            passable = np.zeros(levels.size, dtype=bool)
+            for level in np.unique(levels):  # one evaluator (obstacle set) per level
+                rows = np.flatnonzero(levels == level)
+                clearances = compute_transition_clearances(
+                    self.robot, evaluators(int(level)), starts[rows], ends[rows], self.transition_samples
+                )
+                passable[rows] = clearances > self.transition_clearance_m
+            return passable
+
+        return check
 
     def compute_max_joint_steps(self, interval_s: float | np.ndarray) -> np.ndarray:
         """Largest joint moves over interval(s), :math:`\\text{margin}\\cdot v_{max,j}\\,\\Delta t`, rad."""
@@ -1019,6 +1331,26 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
     Then the DP of :func:`compute_reachable_sequence` picks, from the root (the current q at t),
     the collision-free sequence reachable within the joint speed limits over :math:`\\hat t` with
     the best total AMSIP among those reaching the deepest i; an invisible target ends the sequence.
+    Reachable means the arm can get through (000 §II: "how to connect in all time all optimal
+    solutions"), not only that the joints are fast enough: with ``transition_samples`` > 0 an edge
+    a → b (a the current q for i = 1) is also rejected if its straight joint-space motion brings an
+    intermediate link into contact with the seen obstacles (:func:`compute_transition_clearances`,
+    which also says what that segment stands for). Over :math:`\\hat t` = 5 s the speed test alone
+    (:math:`|\\Delta q_j| \\le v_{max,j}\\hat t` = 5 rad on planar_af) hardly constrains anything,
+    and consecutive :math:`q_d` could sit in families that only connect through the object. The
+    edge checks are lazy (only the edges of the best sequences are checked), so their cost stays
+    a few FK batches per period.
+
+    IK branches (``allow_branch_changes``, default False): an edge must join configurations of
+    the same IK branch. The controllers steer only the redundancy joints (l is restricted to
+    them) with the hand on the path, so the arm changes branch only by passing the singular
+    configuration that joins two branches (planar: :math:`q_n = 0`, links n−1 and n stretched),
+    which they never aim for; a :math:`q_d` on another branch is then reached at its redundancy
+    parameters but on the arm's branch, a different configuration (on planar_af one deep in the
+    object: the collision of multi-preview at t ≈ 15–17 s). With the rule the plan is one the
+    arm can track, at the price of never planning a branch change (planar_af: the offline path
+    changes to branch 0 at t ≈ 16 s, through q4 ≈ −11°, into a family with ample clearance under
+    the pocket ceiling; the branch-1 family left to the on-line planner is a narrow passage there).
 
     DP nodes (``sequence_nodes``): ``"peaks"`` uses the niche winners only (the literal reading of
     000 Fig. 2) plus the evaluated current-arm individuals; ``"population"`` (default) uses every
@@ -1037,7 +1369,10 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         inject_current_into_all: Inject the current parameters into every population, not only 1.
         local_sample_count: Neighbours of the current parameters injected with them.
         local_sample_scale: Standard deviation of those neighbours, parameter units.
+        allow_branch_changes: Whether an edge may join different IK branches.
         rng: The planner's random generator (shared by the populations).
+        last_sequence: The :class:`ReachableSequence` of the last :meth:`compute_plan` (with its
+            transition-check counts), None before the first.
     """
 
     preview_count: int
@@ -1049,7 +1384,9 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
     inject_current_into_all: bool
     local_sample_count: int
     local_sample_scale: float
+    allow_branch_changes: bool
     rng: np.random.Generator
+    last_sequence: ReachableSequence | None
 
     def __init__(
         self,
@@ -1070,6 +1407,10 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         inject_current_into_all: bool = True,
         local_sample_count: int = 4,
         local_sample_scale: float | None = None,
+        transition_samples: int = 8,
+        transition_clearance_m: float = 0.0,
+        max_transition_checks: int | None = 64,
+        allow_branch_changes: bool = False,
     ) -> None:
         """Build the planner.
 
@@ -1093,6 +1434,13 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             local_sample_count: Neighbours of the current parameters injected with them (≥ 0).
             local_sample_scale: Their standard deviation in parameter units; default half the
                 smallest joint move allowed in :math:`\\hat t` (min v_max · t̂ · margin / 2).
+            transition_samples: Interior samples of each DP edge's straight joint-space motion
+                (0 disables the transition check: the speed test alone, as before).
+            transition_clearance_m: Clearance an edge's samples must exceed, m.
+            max_transition_checks: Edge checks per period (None: unlimited); bounds the cost
+                when many edges fail (the arm boxed in).
+            allow_branch_changes: Let consecutive sequence elements lie on different IK branches
+                (False: an edge must keep the branch, see the class docstring).
         """
         super().__init__(
             robot,
@@ -1102,7 +1450,11 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             joint_limit_barrier,
             link_weights,
             speed_margin,
+            transition_samples,
+            transition_clearance_m,
+            max_transition_checks,
         )
+        self.allow_branch_changes = bool(allow_branch_changes)
         if preview_count < 1:
             raise ValueError(f"preview_count must be >= 1, got {preview_count}")
         if not preview_time_s > 0.0:
@@ -1128,6 +1480,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             raise ValueError(f"local_sample_scale must be >= 0, got {local_sample_scale}")
         self.local_sample_scale = float(local_sample_scale)
         self.rng = np.random.default_rng(seed)
+        self.last_sequence = None
         self.populations = [
             OneStepGeneticAlgorithm.from_settings(
                 self.parametrization.parameter_lower,
@@ -1173,6 +1526,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
 
         # The arm's own parameters (first row) and neighbours, evaluated in the first generation.
         injected: dict[int, np.ndarray] = {}
+        current_branch = np.zeros(1, dtype=int)
         if visible:
             current_parameters, current_branch = self.parametrization.compute_parameters(q_current[None])
             for i in visible if self.inject_current_into_all else [i for i in visible if i == 0]:
@@ -1185,6 +1539,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         counts = [size] * len(visible)
         node_configurations: dict[int, list[np.ndarray]] = {i: [] for i in visible}
         node_scores: dict[int, list[np.ndarray]] = {i: [] for i in visible}
+        node_branches: dict[int, list[np.ndarray]] = {i: [] for i in visible}  # IK branch of each node
         for generation in range(self.generations_per_period if visible else 0):
             parameters = np.concatenate([self.populations[i].parameters for i in visible], axis=0)
             branches = np.concatenate([self.populations[i].branches for i in visible])
@@ -1204,23 +1559,37 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
                     keep = np.zeros(0, dtype=int)
                 node_configurations[i].append(configurations[keep])
                 node_scores[i].append(amsip[rows][keep])
+                node_branches[i].append(branches[rows][keep])
 
         # Reachability over the consecutive visible prefix (an invisible target ends the sequence).
         depth_visible = 0
         while depth_visible < self.preview_count and future_targets[depth_visible] is not None:
             depth_visible += 1
-        level_configurations, level_scores = [], []
+        level_configurations, level_scores, level_branches = [], [], []
         for i in range(depth_visible):
             configurations = node_configurations[i]
             scores = node_scores[i]
+            node_branch = node_branches[i]
             if self.sequence_nodes == "peaks":
                 configurations = configurations + [np.array([peak.configuration for peak in peaks[i]]).reshape(-1, n)]
                 scores = scores + [np.array([peak.amsip for peak in peaks[i]], dtype=float)]
+                node_branch = node_branch + [np.array([peak.branch for peak in peaks[i]], dtype=int)]
             level_configurations.append(np.concatenate(configurations, axis=0))
             level_scores.append(np.concatenate(scores))
+            level_branches.append(np.concatenate(node_branch).astype(int))
+        # The IK branch of each node is the one its individual was solved on (no re-derivation).
+        root_branch = None if self.allow_branch_changes else int(current_branch[0])
         sequence = compute_reachable_sequence(
-            q_current, level_configurations, level_scores, self.compute_max_joint_steps(self.preview_time_s)
+            q_current,
+            level_configurations,
+            level_scores,
+            self.compute_max_joint_steps(self.preview_time_s),
+            transition_check=self.make_transition_check(evaluator),
+            max_transition_checks=self.max_transition_checks,
+            root_branch=root_branch,
+            level_branches=None if self.allow_branch_changes else level_branches,
         )
+        self.last_sequence = sequence
 
         output_configurations = np.empty((self.preview_count, n))
         output_amsip = np.full(self.preview_count, -np.inf)
@@ -1267,6 +1636,15 @@ class PathPlanner(RedundancyPlanner):
     programming then finds, from the initial configuration, the sequence that reaches the latest
     sample with every joint within its speed limit over each interval and the highest total AMSIP.
 
+    With ``transition_samples`` > 0 the DP also rejects an edge whose straight joint-space motion
+    between consecutive samples brings an intermediate link into contact
+    (:func:`compute_transition_clearances`, obstacles of both sample times), as the on-line
+    planner does. Consecutive samples are only :math:`\\Delta t` apart (|Δq_j| ≤ v_max Δt), so
+    this rarely rejects anything; the checks are lazy (only the edges of the chosen path and its
+    runners-up), so they cost a few DP reruns at most. Branch changes are allowed by default:
+    over a short interval a change of IK branch happens next to the singular configuration that
+    joins the branches (e.g. q_n ≈ 0 for the planar arm), which the arm can pass.
+
     Limitation: candidates are anchored at ``q_initial`` (IK wrapping, core/ik.py), so a joint
     cannot plan to move more than about π away from its initial value.
 
@@ -1277,6 +1655,8 @@ class PathPlanner(RedundancyPlanner):
         suppression_cell_rad: Joint-space cell size of the non-max suppression, rad (0: off).
         max_candidates: Cap on the candidates per sample time.
         seed: Seed of the random samples (d > 2).
+        allow_branch_changes: Whether consecutive samples may lie on different IK branches.
+        last_sequence: The DP result of the last :meth:`compute_path` (check counts), or None.
     """
 
     sample_interval_s: float
@@ -1285,6 +1665,8 @@ class PathPlanner(RedundancyPlanner):
     suppression_cell_rad: float
     max_candidates: int
     seed: int
+    allow_branch_changes: bool
+    last_sequence: ReachableSequence | None
 
     def __init__(
         self,
@@ -1301,6 +1683,10 @@ class PathPlanner(RedundancyPlanner):
         link_weights: np.ndarray | None = None,
         speed_margin: float = 1.0,
         seed: int = 0,
+        transition_samples: int = 8,
+        transition_clearance_m: float = 0.0,
+        max_transition_checks: int | None = None,
+        allow_branch_changes: bool = True,
     ) -> None:
         """Build the offline planner.
 
@@ -1321,6 +1707,11 @@ class PathPlanner(RedundancyPlanner):
             link_weights: Optional AMSI weights.
             speed_margin: Fraction of the speed limits used by the reachability test.
             seed: Seed of the random candidates (d > 2).
+            transition_samples: Interior samples of each edge's joint-space motion (0: no
+                transition check).
+            transition_clearance_m: Clearance those samples must exceed, m.
+            max_transition_checks: Budget of edge checks (None: unlimited).
+            allow_branch_changes: Let consecutive samples lie on different IK branches.
         """
         super().__init__(
             robot,
@@ -1330,7 +1721,11 @@ class PathPlanner(RedundancyPlanner):
             joint_limit_barrier,
             link_weights,
             speed_margin,
+            transition_samples,
+            transition_clearance_m,
+            max_transition_checks,
         )
+        self.allow_branch_changes = bool(allow_branch_changes)
         if not sample_interval_s > 0.0:
             raise ValueError(f"sample_interval_s must be > 0, got {sample_interval_s}")
         if max_candidates < 1:
@@ -1351,6 +1746,7 @@ class PathPlanner(RedundancyPlanner):
         self.suppression_cell_rad = float(suppression_cell_rad)
         self.max_candidates = int(max_candidates)
         self.seed = int(seed)
+        self.last_sequence = None
         self._candidate_parameters, self._candidate_branches = self._build_candidate_parameters()
 
     def _build_candidate_parameters(self) -> tuple[np.ndarray, np.ndarray]:
@@ -1446,9 +1842,30 @@ class PathPlanner(RedundancyPlanner):
             level_configurations.append(solution.configurations[chosen])
             level_scores.append(amsip[chosen])
 
+        def transition_evaluator(level: int) -> AmsipEvaluator:
+            # Edge into sample level + 1: the obstacles of both its end times.
+            before, after = obstacle_sets[level], obstacle_sets[level + 1]
+            union = tuple(after) + tuple(p for p in before if not any(p is q for q in after))
+            return self._build_evaluator(union) if len(union) > len(after) else self.compute_evaluator(after)
+
+        root_branch, level_branches = None, None
+        if not self.allow_branch_changes:
+            root_branch = int(self.parametrization.compute_parameters(q_initial[None])[1][0])
+            level_branches = [
+                self.parametrization.compute_parameters(c)[1] if c.shape[0] else np.zeros(0, dtype=int)
+                for c in level_configurations
+            ]
         sequence = compute_reachable_sequence(
-            q_initial, level_configurations, level_scores, self.compute_max_joint_steps(np.diff(times))
+            q_initial,
+            level_configurations,
+            level_scores,
+            self.compute_max_joint_steps(np.diff(times)),
+            transition_check=self.make_transition_check(transition_evaluator),
+            max_transition_checks=self.max_transition_checks,
+            root_branch=root_branch,
+            level_branches=level_branches,
         )
+        self.last_sequence = sequence
         initial_amsip = float(self.compute_evaluator(obstacle_sets[0]).compute_batch(q_initial[None]).amsip[0])
         configurations = np.empty((times.size, n))
         amsip = np.full(times.size, -np.inf)

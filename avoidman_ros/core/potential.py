@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoidman_ros.core.geometry import Primitive, compute_segment_distance
+from avoidman_ros.core.geometry import Box, Cylinder, ObstacleSet, Primitive
 from avoidman_ros.core.kinematics import ChainState
 
 
@@ -64,7 +64,8 @@ class FirasPotential:
         value_at = 0.5 * self.gain * excess**2
         slope_at = -self.gain * excess / clipped**2
         below_floor = rho < self.floor_distance_m
-        value = np.where(below_floor, value_at + slope_at * (rho - self.floor_distance_m), value_at)
+        # min(ρ, floor) − floor is ρ − floor below the floor and 0 elsewhere (also for ρ = +inf).
+        value = np.where(below_floor, value_at + slope_at * (np.minimum(rho, self.floor_distance_m) - self.floor_distance_m), value_at)
         inside = rho <= self.influence_distance_m
         return np.where(inside, value, 0.0), np.where(inside, slope_at, 0.0)
 
@@ -94,32 +95,45 @@ class LinkClearances:
 
 def compute_link_clearances(
     state: ChainState,
-    obstacles: Sequence[Primitive],
+    obstacles: Sequence[Primitive] | ObstacleSet,
     link_radius_m: float,
     link_indices: Sequence[int],
 ) -> LinkClearances:
     """Clearances of the given links (segments ``P[i-1]–P[i]`` with radius) to every primitive.
 
+    Primitives of one type are evaluated in one vectorised call (:class:`ObstacleSet`), so
+    the cost grows with the number of distinct types, not of primitives.
+
     Args:
         state: Batched chain state.
-        obstacles: Obstacle primitives (K of them).
+        obstacles: Obstacle primitives (K of them), or an :class:`ObstacleSet` built once.
         link_radius_m: Capsule radius of the links.
         link_indices: 1-based link indices, e.g. intermediate links 1..n-1.
     """
-    points = state.link_points_m
+    obstacle_set = obstacles if isinstance(obstacles, ObstacleSet) else ObstacleSet(tuple(obstacles))
     indices = np.asarray(link_indices, dtype=int)
+    points = state.link_points_m
     starts, ends = points[:, indices - 1], points[:, indices]
-    batch, links = starts.shape[:2]
-    count = len(obstacles)
-    clearance = np.empty((batch, links, count))
-    fraction = np.empty((batch, links, count))
-    gradient = np.empty((batch, links, count, 3))
-    for k, primitive in enumerate(obstacles):
-        result = compute_segment_distance(primitive, starts, ends)
-        clearance[..., k] = result.signed_distance_m - link_radius_m
-        fraction[..., k] = result.segment_fraction
-        gradient[..., k, :] = result.gradient
-    return LinkClearances(clearance, fraction, gradient, tuple(int(i) for i in indices))
+    link_tuple = tuple(int(i) for i in indices)
+    if len(obstacle_set) == 0:
+        shape = starts.shape[:2] + (0,)
+        return LinkClearances(np.empty(shape), np.empty(shape), np.empty(shape + (3,)), link_tuple)
+    result = obstacle_set.compute_segment_distances(starts, ends)
+    return LinkClearances(result.signed_distance_m - link_radius_m, result.segment_fraction, result.gradient, link_tuple)
+
+
+def bounding_box(primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """An oriented box (centre, rotation, half extents) containing a box or a cylinder, else None.
+
+    Used for a cheap lower bound of the segment distance (:meth:`ObstaclePotential.compute_near_clearances`);
+    spheres, capsules and half-spaces have cheap exact kernels and are not bounded.
+    """
+    if isinstance(primitive, Box):
+        return primitive.center_m, primitive.rotation, primitive.half_extents_m
+    if isinstance(primitive, Cylinder):
+        half = np.array([primitive.radius_m, primitive.radius_m, primitive.half_length_m])
+        return primitive.center_m, primitive.rotation, half
+    return None
 
 
 class ObstaclePotential:
@@ -143,10 +157,61 @@ class ObstaclePotential:
         self.firas: FirasPotential = firas
         self.link_radius_m: float = float(link_radius_m)
         self.link_indices: tuple[int, ...] = tuple(int(i) for i in link_indices)
+        # Stacked kernel parameters per primitive type, built once per obstacle tuple.
+        self.obstacle_set: ObstacleSet = ObstacleSet(self.obstacles)
+        self._kernel_parameters = [primitive._kernel_parameters() for primitive in self.obstacles]
+        bounds = [bounding_box(primitive) for primitive in self.obstacles]
+        self._bounded = np.array([b is not None for b in bounds], dtype=bool)
+        bounded = [b for b in bounds if b is not None]
+        self._bound_centers = np.array([b[0] for b in bounded], dtype=float).reshape(-1, 3)
+        self._bound_rotations = np.array([b[1] for b in bounded], dtype=float).reshape(-1, 3, 3)
+        self._bound_half_extents = np.array([b[2] for b in bounded], dtype=float).reshape(-1, 3)
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
-        return compute_link_clearances(state, self.obstacles, self.link_radius_m, self.link_indices)
+        return compute_link_clearances(state, self.obstacle_set, self.link_radius_m, self.link_indices)
+
+    def compute_near_clearances(self, state: ChainState) -> LinkClearances:
+        """Like :meth:`compute_clearances`, exact only where the potential can be nonzero.
+
+        A pair (link, box or cylinder) whose slab clearance to the primitive's bounding box
+        (:func:`bounding_box`; the largest gap between the link's and the box's projections on
+        one box axis, a lower bound) exceeds ρ₀ has u = 0 and du/dρ = 0, so its exact closest point is not
+        needed for U or ∂U/∂q: it gets clearance +inf, fraction 0 and gradient 0. The others
+        (and every half-space) are computed exactly. U and ∂U/∂q from the result equal those
+        from :meth:`compute_clearances`; the clearances themselves are exact only below ρ₀.
+        This is the fast path of the potential controller (one configuration, few near pairs).
+        """
+        indices = np.asarray(self.link_indices, dtype=int)
+        points = state.link_points_m
+        starts, ends = points[:, indices - 1], points[:, indices]
+        shape = starts.shape[:2] + (len(self.obstacles),)
+        clearance = np.full(shape, np.inf)
+        fraction = np.zeros(shape)
+        gradient = np.zeros(shape + (3,))
+        near = np.ones(shape, dtype=bool)
+        if self._bound_centers.size:
+            # Slab bound: along each axis of a bounding box, the gap between the segment's
+            # projection and the box's extent is a lower bound of the distance.
+            local_starts = ((starts[..., None, :] - self._bound_centers)[..., None, :] @ self._bound_rotations)[..., 0, :]
+            local_ends = ((ends[..., None, :] - self._bound_centers)[..., None, :] @ self._bound_rotations)[..., 0, :]
+            gap = np.maximum(
+                np.minimum(local_starts, local_ends) - self._bound_half_extents,
+                -self._bound_half_extents - np.maximum(local_starts, local_ends),
+            )
+            bound = np.max(gap, axis=-1) - self.link_radius_m
+            near[..., self._bounded] = bound <= self.firas.influence_distance_m
+        for k in np.flatnonzero(np.any(near, axis=(0, 1))):
+            rows = near[..., k]
+            primitive = self.obstacles[k]
+            start = starts[rows]
+            # The kernel directly (inputs are already (M, 3) float arrays): same numbers as
+            # Primitive.compute_segment_distance without its argument checks.
+            sd, t, _, normal = type(primitive)._segment_kernel(start, ends[rows] - start, **self._kernel_parameters[k])
+            clearance[rows, k] = sd - self.link_radius_m
+            fraction[rows, k] = t
+            gradient[rows, k] = normal
+        return LinkClearances(clearance, fraction, gradient, self.link_indices)
 
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
         """U ≤ 0 for each configuration of the batch, (B,)."""
@@ -197,7 +262,11 @@ class JointLimitBarrier:
     floor_rad: float = 1e-3
 
     def _firas(self) -> FirasPotential:
-        return FirasPotential(self.gain, self.influence_rad, self.floor_rad)
+        firas = self.__dict__.get("_firas_cache")
+        if firas is None:
+            firas = FirasPotential(self.gain, self.influence_rad, self.floor_rad)
+            object.__setattr__(self, "_firas_cache", firas)  # frozen dataclass: cache by hand
+        return firas
 
     def compute_value(self, configurations: np.ndarray) -> np.ndarray:
         """Barrier value ≤ 0, configurations (B, n) -> (B,)."""
@@ -208,10 +277,11 @@ class JointLimitBarrier:
         """Barrier value (B,) and its gradient (B, n)."""
         q = np.atleast_2d(configurations)
         firas = self._firas()
-        lower_margin = q - self.lower_limits_rad
-        upper_margin = self.upper_limits_rad - q
-        lower_value, lower_slope = firas.compute_value_and_derivative(lower_margin)
-        upper_value, upper_slope = firas.compute_value_and_derivative(upper_margin)
-        value = 0.0 - np.sum(lower_value + upper_value, axis=-1)
-        gradient = -(lower_slope - upper_slope)
+        count = q.shape[-1]
+        margins = np.concatenate([q - self.lower_limits_rad, self.upper_limits_rad - q], axis=-1)
+        if margins.min() > self.influence_rad:  # nothing within ρ_{i0}: value and gradient are 0
+            return np.zeros(q.shape[:-1]), np.zeros(q.shape)
+        values, slopes = firas.compute_value_and_derivative(margins)  # one pass over both bounds
+        value = 0.0 - np.sum(values[..., :count] + values[..., count:], axis=-1)
+        gradient = -(slopes[..., :count] - slopes[..., count:])
         return value, gradient

@@ -174,9 +174,17 @@ class Robot:
         """Batched forward kinematics, configurations (B, n)."""
         return self.kinematics.compute_state(configurations)
 
-    def compute_batch_task_jacobians(self, state: ChainState) -> np.ndarray:
-        """Task Jacobians of a batch, shape (B, m, n)."""
-        linear = self.kinematics.compute_link_point_jacobians(state)[:, -1]
+    def compute_batch_task_jacobians(self, state: ChainState, link_point_jacobians: np.ndarray | None = None) -> np.ndarray:
+        """Task Jacobians of a batch, shape (B, m, n).
+
+        Args:
+            state: Batched chain state.
+            link_point_jacobians: ``kinematics.compute_link_point_jacobians(state)`` if already
+                computed (its hand row is the linear part); computed here otherwise.
+        """
+        if link_point_jacobians is None:
+            link_point_jacobians = self.kinematics.compute_link_point_jacobians(state)
+        linear = link_point_jacobians[:, -1]
         angular = self.kinematics.compute_hand_angular_jacobian(state)
         hand_jacobian = np.concatenate([linear, angular], axis=1)
         return task_jacobian_from_hand(self.task_kind, hand_jacobian, state.hand_rotation)

@@ -1,0 +1,98 @@
+"""Node-graph benchmarks: lockstep and realtime episodes through ``avoidman-launch``, the DDS
+round trip between two processes, and the peak memory of every node process.
+
+Every process gets :func:`avoidman_ros.ros_environment.node_environment` (loopback discovery only)
+on a random domain id; the launcher does the same for its nodes. Nothing is sent beyond loopback.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
+
+#: Messages per lockstep step on the critical path: state → camera → planner → controller → command.
+LOCKSTEP_HOPS = 4
+
+
+def random_domain_id() -> int:
+    """A domain id for one benchmark run (1..232)."""
+    return random.SystemRandom().randint(1, MAX_DOMAIN_ID)
+
+
+def measure_dds_roundtrip(count: int, timeout_s: float = 90.0) -> dict:
+    """JointState round trip between two processes (pong echoes), statistics in µs."""
+    environment = node_environment(random_domain_id())
+    pong = subprocess.Popen(
+        [sys.executable, "-m", "avoidman_ros.bench.dds_probe", "pong", "--timeout", str(timeout_s + 10.0)],
+        env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    try:
+        ping = subprocess.run(
+            [sys.executable, "-m", "avoidman_ros.bench.dds_probe", "ping", "--count", str(count), "--timeout", str(timeout_s)],
+            env=environment, capture_output=True, text=True, timeout=timeout_s + 30.0,
+        )
+    finally:
+        pong.terminate()
+        try:
+            pong.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            pong.kill()
+            pong.wait()
+    lines = [line for line in ping.stdout.splitlines() if line.startswith("{")]
+    if ping.returncode != 0 or not lines:
+        return {"error": (lines[-1] if lines else ping.stderr.strip().splitlines()[-1:] or ["ping failed"])[0]}
+    return json.loads(lines[-1])
+
+
+def node_compute_times(bag: Path) -> dict[str, dict[str, float]]:
+    """Median and p99 of each node's per-step ``compute_time_us`` from the bag's /diagnostics."""
+    import numpy as np
+
+    from avoidman_ros.bag.reader import BagReader
+
+    times: dict[str, list[float]] = {}
+    try:
+        reader = BagReader(bag)
+        for message in reader.messages(["/diagnostics"]):
+            for status in message.message.status:
+                for value in status.values:
+                    if value.key == "compute_time_us":
+                        times.setdefault(status.name.split("/")[0], []).append(float(value.value))
+        reader.close()
+    except Exception as error:  # the figure is a diagnostic; never fail the run for it
+        return {"error": {"message": str(error)}}  # type: ignore[dict-item]
+    return {
+        name: {"median_us": float(np.median(values)), "p99_us": float(np.percentile(values, 99)), "count": len(values)}
+        for name, values in sorted(times.items())
+    }
+
+
+def run_launch(scenario: str, mode: str, overrides: list[str], realtime: bool = False, seed: int = 0,
+               timeout_s: float = 1800.0) -> dict:
+    """One ``avoidman-launch`` episode in a temporary directory; its summary (with
+    ``node_peak_rss_mib``) plus ``realtime_factor`` = sim_time / stepping wall time."""
+    with tempfile.TemporaryDirectory(prefix="avoidman-bench-") as directory:
+        bag = Path(directory) / "run.mcap"
+        summary_file = Path(directory) / "summary.json"
+        command = [sys.executable, "-m", "avoidman_ros.cli.launch", "--scenario", scenario, "--mode", mode,
+                   "--seed", str(seed), "--bag", str(bag), "--json", str(summary_file), "--timeout", str(timeout_s)]
+        for override in overrides:
+            command += ["--set", override]
+        if realtime:
+            command.append("--realtime")
+        process = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s + 60.0)
+        if process.returncode != 0 or not summary_file.exists():
+            tail = (process.stderr.strip() or process.stdout.strip()).splitlines()[-1:] or ["launch failed"]
+            return {"error": tail[0]}
+        summary = json.loads(summary_file.read_text())
+        summary["node_compute_us"] = node_compute_times(bag)
+    stepping_wall = summary.get("wall_time") or 0.0
+    summary["realtime_factor"] = summary["sim_time"] / stepping_wall if stepping_wall > 0 else None
+    summary["wall_per_step_us"] = 1e6 * stepping_wall / max(summary["steps"], 1)
+    return summary

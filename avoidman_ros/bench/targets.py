@@ -1,0 +1,142 @@
+"""The issue-6 targets, how each is checked, and the report table.
+
+Every figure is printed next to its target with ``met`` / ``MISSED`` (or ``n/a`` when it could
+not be measured in this run, e.g. pink not installed). Medians are compared; p99 is reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TargetCheck:
+    """One line of the target table.
+
+    Attributes:
+        name: Figure and condition.
+        value: Measured value (None: not measured).
+        target: Human-readable target.
+        met: True / False, None when not measured.
+        note: How it was measured or why not.
+    """
+
+    name: str
+    value: float | None
+    target: str
+    met: bool | None
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "value": self.value, "target": self.target, "met": self.met, "note": self.note}
+
+
+def _median(results: dict, *keys: str) -> float | None:
+    node = results
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return None
+        node = node[key]
+    if isinstance(node, dict):
+        return node.get("median_us")
+    return node
+
+
+def evaluate(results: dict) -> list[TargetCheck]:
+    """The target table of a results dict (see :mod:`avoidman_ros.cli.bench`)."""
+    checks: list[TargetCheck] = []
+    pa10 = results.get("compute", {}).get("pa10_straight", {})
+    steps = pa10.get("controller_step_us", {})
+    pink_solves = [v["median_us"] for k, v in pa10.items() if k.startswith("pink_solve_ik_us[")]
+    pink_best = min(pink_solves) if pink_solves else None
+    for mode in ("single_preview", "multi_preview", "predictive1", "predictive2"):
+        value = _median(steps, mode)
+        checks.append(TargetCheck(f"PA10 controller step, {mode} (µs, median)", value, "≤ 60", None if value is None else value <= 60.0))
+    value = _median(steps, "potential")
+    checks.append(TargetCheck("PA10 controller step, potential (µs, median)", value, "≤ 150", None if value is None else value <= 150.0))
+    for mode in ("multi_preview", "predictive1"):
+        value = _median(steps, mode)
+        if pink_best is None:
+            checks.append(TargetCheck(f"PA10 {mode} step faster than pink solve_ik", value, "< pink", None, "pink not installed"))
+        else:
+            checks.append(TargetCheck(
+                f"PA10 {mode} step faster than pink solve_ik", value, f"< {pink_best:.1f} (pink, best solver, same run)",
+                None if value is None else value < pink_best,
+            ))
+    value = _median(pa10, "planner_generation_us")
+    checks.append(TargetCheck("PA10 planner generation p=3 × 64 (µs, median)", value, "≤ 5000 (200 Hz)", None if value is None else value <= 5000.0))
+    episodes = results.get("episodes", {})
+    inprocess = episodes.get("inprocess", {}).get("planar_af", {})
+    value = inprocess.get("realtime_factor") if "error" not in inprocess else None
+    checks.append(TargetCheck("planar_af in-process episode (× real time)", value, "≥ 30", None if value is None else value >= 30.0,
+                              inprocess.get("note", "")))
+    lockstep = episodes.get("graph_lockstep", {}).get("planar_af", {})
+    value = lockstep.get("realtime_factor") if "error" not in lockstep else None
+    checks.append(TargetCheck("planar_af node graph, lockstep (× real time)", value, "≥ 10", None if value is None else value >= 10.0,
+                              lockstep.get("error", lockstep.get("note", ""))))
+    dds = results.get("dds_roundtrip_us", {})
+    overhead = lockstep.get("overhead_per_step_us")
+    if overhead is not None and "median_us" in dds:
+        hops = lockstep.get("hops", 4)
+        floor = 0.5 * dds["median_us"] * hops
+        checks.append(TargetCheck(
+            "planar_af graph overhead per step (µs)", overhead,
+            f"≤ 3 × {hops} hops × round trip/2 = {3 * floor:.0f}", overhead <= 3.0 * floor,
+            f"graph wall/step − in-process wall/step; one hop = half the measured round trip ({dds['median_us']:.0f} µs)",
+        ))
+    else:
+        checks.append(TargetCheck("planar_af graph overhead per step (µs)", None, "≤ 3 × hops × round trip/2", None, "not measured"))
+    realtime = episodes.get("graph_realtime", {}).get("planar_af", {})
+    if "missed_deadlines" in realtime:
+        fraction = 100.0 * realtime["missed_deadlines"] / max(realtime["steps"], 1)
+        checks.append(TargetCheck(
+            f"planar_af realtime 100 Hz, missed deadlines over {realtime['sim_time']:.0f} s (%)", fraction, "< 1",
+            fraction < 1.0, f"stale commands {100.0 * realtime.get('stale_commands', 0) / max(realtime['steps'], 1):.1f} %",
+        ))
+    else:
+        checks.append(TargetCheck("planar_af realtime 100 Hz, missed deadlines (%)", None, "< 1", None,
+                                  realtime.get("error", "not measured")))
+    peer = results.get("peer", {})
+    for scenario, runs in peer.get("episodes", {}).items():
+        pink = runs.get("pink")
+        if not pink:
+            continue
+        for mode in ("multi_preview", "predictive1"):
+            ours = runs.get(mode)
+            if not ours:
+                continue
+            clearance_ours, clearance_pink = ours["min_clearance"], pink["min_clearance"]
+            checks.append(TargetCheck(
+                f"{scenario} {mode} min clearance > pink's (m)", clearance_ours, f"> {clearance_pink:.4f}",
+                None if clearance_ours is None or clearance_pink is None else clearance_ours > clearance_pink,
+            ))
+            checks.append(TargetCheck(
+                f"{scenario} {mode} mean AMSIP > pink's", ours["amsip_mean"], f"> {pink['amsip_mean']:.4g}",
+                ours["amsip_mean"] > pink["amsip_mean"],
+            ))
+    return checks
+
+
+def format_value(value: float | None) -> str:
+    if value is None:
+        return "n/a"
+    if abs(value) >= 100:
+        return f"{value:.0f}"
+    if abs(value) >= 1:
+        return f"{value:.2f}"
+    return f"{value:.4g}"
+
+
+def format_checks(checks: list[TargetCheck]) -> list[str]:
+    width = max(len(c.name) for c in checks)
+    lines = [f"{'target':<{width}}  {'measured':>10}  {'target':<38} result"]
+    for check in checks:
+        result = "n/a" if check.met is None else ("met" if check.met else "MISSED")
+        line = f"{check.name:<{width}}  {format_value(check.value):>10}  {check.target:<38} {result}"
+        if check.note:
+            line += f"  ({check.note})"
+        lines.append(line)
+    met = sum(1 for c in checks if c.met)
+    missed = sum(1 for c in checks if c.met is False)
+    lines.append(f"{met} met, {missed} missed, {len(checks) - met - missed} not measured")
+    return lines

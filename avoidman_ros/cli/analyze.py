@@ -1,0 +1,134 @@
+"""``avoidman-analyze``: metrics, the seeds' figures and a comparison report from recorded bags.
+
+Reads MCAP files only (CDR decoded with mcap-ros2-support): no ROS graph and no rclpy needed.
+Prints the metrics of every run as one aligned table (one column per bag), the same metrics
+``avoidman-run --json`` gives plus per-node compute time per step; ``--json`` writes them,
+``--out`` writes every plot, ``index.html``, ``report.md`` and ``metrics.json``.
+
+A truncated bag (the recorder crashed) is analysed up to where it ends, with a warning; a file
+that is not MCAP, not a ROS 2 bag or lacks the run's topics is one line on stderr and exit status 2.
+
+Usage::
+
+    avoidman-analyze bags/a.mcap bags/b.mcap --out docs/report/planar_af --json metrics.json
+    avoidman-analyze bags/run.mcap --out out/run --map-times 10,22.2,28
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from avoidman_ros.cli.common import EXIT_USAGE, OneLineParser
+
+PROG = "avoidman-analyze"
+
+
+def _times(text: str) -> list[float]:
+    try:
+        values = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"expected comma-separated times in s, got {text!r}") from None
+    if not values or any(v < 0 for v in values):
+        raise ValueError(f"expected comma-separated times >= 0 s, got {text!r}")
+    return values
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(prog=PROG, description="Analyse recorded runs (MCAP bags) without ROS: metrics, plots, report.")
+    parser.add_argument("bags", nargs="+", metavar="BAG", help="MCAP bag written by avoidman-launch")
+    parser.add_argument("--out", metavar="DIR", help="write the plots, index.html, report.md and metrics.json here")
+    parser.add_argument("--json", metavar="FILE", help='write the metrics as {"runs": [summary, ...]}')
+    parser.add_argument("--labels", metavar="A,B,...", help="column label of each bag (default: mode, or scenario/mode)")
+    parser.add_argument("--map-times", metavar="T,T,...", help="times of the AMSIP maps in s (default: 1/4, 1/2, 3/4 of the run)")
+    parser.add_argument("--map-resolution", type=float, metavar="DEG", help="AMSIP map grid step (default 2 deg planar, 1 deg PA10)")
+    parser.add_argument("--no-maps", action="store_true", help="skip the AMSIP maps (the slowest figures)")
+    parser.add_argument("--snapshots", type=int, default=10, metavar="N", help="arm snapshots per planar run (default 10)")
+    return parser
+
+
+def _check_writable_file(parser: OneLineParser, option: str, path: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory) or not os.access(directory, os.W_OK):
+        parser.error(f"{option} {path}: directory {directory} does not exist or is not writable")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    map_times = None
+    if arguments.map_times is not None:
+        try:
+            map_times = _times(arguments.map_times)
+        except ValueError as error:
+            parser.error(f"--map-times: {error}")
+    if arguments.map_resolution is not None and not 0.05 <= arguments.map_resolution <= 30.0:
+        parser.error(f"--map-resolution must be in [0.05, 30] deg, got {arguments.map_resolution}")
+    if arguments.snapshots < 1:
+        parser.error(f"--snapshots must be >= 1, got {arguments.snapshots}")
+    labels = None
+    if arguments.labels is not None:
+        labels = [label.strip() for label in arguments.labels.split(",")]
+        if len(labels) != len(arguments.bags) or not all(labels) or len(set(labels)) != len(labels):
+            parser.error(f"--labels needs {len(arguments.bags)} distinct non-empty labels, got {arguments.labels!r}")
+    if arguments.json is not None:
+        _check_writable_file(parser, "--json", arguments.json)
+    if arguments.out is not None and Path(arguments.out).exists() and not Path(arguments.out).is_dir():
+        parser.error(f"--out {arguments.out}: exists and is not a directory")
+
+    # Imported after argument checks: a usage error needs no numpy/pinocchio start-up.
+    from avoidman_ros.analysis.bag_run import RunLoadError, load_run
+    from avoidman_ros.analysis.metrics import compute_run_metrics, format_metrics_table
+    from avoidman_ros.analysis.report import default_labels, write_report
+
+    runs = []
+    for path in arguments.bags:
+        try:
+            run = load_run(path)
+        except RunLoadError as error:
+            print(f"{PROG}: error: {error}", file=sys.stderr)
+            return EXIT_USAGE
+        for warning in run.warnings:
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
+        if run.is_damaged:
+            print(
+                f"{PROG}: warning: {path}: analysed up to t = {run.metric_times_s[-1]:.2f} s "
+                f"({len(run.samples)} of {run.expected_steps} steps)",
+                file=sys.stderr,
+            )
+        runs.append(run)
+    labels = labels or default_labels(runs)
+    summaries = []
+    for run in runs:
+        # compute_run_metrics warns (run.warnings) when the rows disagree with the recorded summary.
+        before = len(run.warnings)
+        summaries.append(compute_run_metrics(run))
+        for warning in run.warnings[before:]:
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
+    print(format_metrics_table(summaries, labels))
+    if arguments.json is not None:
+        with open(arguments.json, "w") as stream:
+            json.dump({"runs": summaries}, stream, indent=2)
+            stream.write("\n")
+    if arguments.out is not None:
+        report = write_report(
+            runs,
+            arguments.out,
+            labels=labels,
+            map_times_s=map_times,
+            map_resolution_deg=arguments.map_resolution,
+            snapshot_count=arguments.snapshots,
+            maps=not arguments.no_maps,
+            summaries=summaries,
+        )
+        for warning in report.warnings:
+            print(f"{PROG}: warning: {warning}", file=sys.stderr)
+        print(f"report: {Path(arguments.out) / 'index.html'} ({len(report.figures)} figures)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,267 @@
+"""``avoidman-bench``: performance of the controllers, the planner, AMSIP and whole episodes.
+
+Usage::
+
+    avoidman-bench [--quick] [--json FILE] [--peer pink] [--skip-graph]
+
+Reports, for the PA10 (``pa10_straight``) and the planar 4-link arm (``planar_af``), median and
+p99 over many repetitions on this machine (see README "Performance"):
+
+* ``controller_step_us`` per mode: one ``compute_command`` (pinocchio kinematics, DLS, N l);
+* ``planner_generation_us``: one planner period, p = 3 populations of 64 (IK + AMSIP of every
+  individual, niching, breeding, reachability DP with its transition checks), and
+  ``planner_candidates_us``, the IK + AMSIP part alone;
+* ``amsip_eval_us`` (one configuration) and ``amsip_batch_us_per_config`` (a batch of 256);
+* ``episode_realtime_factor_inprocess`` (``avoidman-run``'s loop) and
+  ``episode_realtime_factor_graph`` (``avoidman-launch`` in lockstep), with the graph's overhead
+  per step next to the DDS transport floor ``dds_roundtrip_us`` (a JointState round trip between
+  two processes, measured in the same run) and the peak RSS of every node process;
+* the realtime mode at 100 Hz (``--realtime --set simulation.step_s=0.01``): missed deadlines;
+* references measured side by side: pinocchio Jacobian + numpy pinv + projector, and (if pin-pink
+  is installed: ``pip install -e .[peer]``) pink's solve_ik; ``--peer pink`` adds whole episodes of
+  pink's differential IK next to our multi-preview and predictive runs.
+
+Every figure is printed next to its target and whether it is met. ``--quick`` (< 2 min) uses fewer
+repetitions and shortened episodes; the figures are then indicative. DDS stays on loopback: every
+process runs with ``node_environment`` (localhost discovery) on a random domain id.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+
+from avoidman_ros.cli.common import OneLineParser
+
+#: Scenarios of the compute figures: the PA10 and the planar 4-link arm.
+SCENARIOS = ("pa10_straight", "planar_af")
+
+
+def _settings(quick: bool) -> dict:
+    if quick:
+        return {
+            "recording_s": {"pa10_straight": 2.0, "planar_af": 3.0},
+            "controller_repetitions": 300, "planner_repetitions": 40, "amsip_repetitions": 300,
+            "batch_repetitions": 20, "reference_repetitions": 300,
+            "inprocess_s": {"pa10_straight": 3.0, "planar_af": 6.0},
+            "lockstep_s": 6.0, "realtime_s": 10.0, "dds_count": 300,
+            "peer_s": {"pa10_straight": 3.0, "planar_af": 6.0},
+        }
+    return {
+        "recording_s": {"pa10_straight": 6.0, "planar_af": 10.0},
+        "controller_repetitions": 3000, "planner_repetitions": 300, "amsip_repetitions": 3000,
+        "batch_repetitions": 100, "reference_repetitions": 2000,
+        "inprocess_s": {"pa10_straight": None, "planar_af": None},  # whole episodes
+        "lockstep_s": None, "realtime_s": 60.0, "dds_count": 2000,
+        "peer_s": {"pa10_straight": None, "planar_af": None},
+    }
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(prog="avoidman-bench", description="Benchmarks with targets (see README 'Performance').")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions, shortened episodes (< 2 min)")
+    parser.add_argument("--json", metavar="FILE", help="write every figure as one JSON object")
+    parser.add_argument("--peer", choices=("pink",), help="also run pink's differential IK episodes side by side")
+    parser.add_argument("--skip-graph", action="store_true", help="skip the node-graph, realtime and DDS measurements")
+    return parser
+
+
+def _log(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def _stats_dict(stats) -> dict:
+    return stats.to_dict()
+
+
+def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
+    """Every measurement; the results dict that :func:`report` prints."""
+    from avoidman_ros.bench import compute, fixtures, graph, peer as peer_module
+    from avoidman_ros.bench.timing import machine_record
+
+    settings = _settings(quick)
+    pink_version = peer_module.pink_available()
+    results: dict = {
+        "machine": machine_record(), "quick": quick, "settings": settings,
+        "pink": pink_version if pink_version else "pink not installed", "compute": {}, "episodes": {},
+    }
+    started = time.perf_counter()
+    for name in SCENARIOS:
+        _log(f"{name}: recording {settings['recording_s'][name]} s of a multi_preview episode")
+        recording = fixtures.record(name, settings["recording_s"][name])
+        figures: dict = {}
+        _log(f"{name}: controller steps")
+        figures["controller_step_us"] = {
+            mode: _stats_dict(s) for mode, s in compute.time_controller_steps(recording, settings["controller_repetitions"]).items()
+        }
+        figures["pinocchio_pinv_projector_us"] = _stats_dict(
+            compute.time_pinocchio_pseudo_inverse(recording, settings["reference_repetitions"])
+        )
+        if pink_version:
+            _log(f"{name}: pink solve_ik (hand + posture tasks)")
+            for key, stats in peer_module.time_pink_solve(recording, settings["reference_repetitions"]).items():
+                figures[key] = _stats_dict(stats)
+        _log(f"{name}: planner")
+        for key, stats in compute.time_planner(recording, settings["planner_repetitions"]).items():
+            figures[key] = _stats_dict(stats)
+        _log(f"{name}: AMSIP")
+        for key, stats in compute.time_amsip(recording, settings["amsip_repetitions"], settings["batch_repetitions"]).items():
+            figures[key] = _stats_dict(stats)
+        results["compute"][name] = figures
+    results["episodes"]["inprocess"] = {}
+    for name in SCENARIOS:
+        _log(f"{name}: in-process multi_preview episode")
+        results["episodes"]["inprocess"][name] = compute.run_inprocess_episode(name, "multi_preview", settings["inprocess_s"][name])
+    if not skip_graph:
+        _log("DDS round trip")
+        results["dds_roundtrip_us"] = graph.measure_dds_roundtrip(settings["dds_count"])
+        _log("planar_af: node graph, lockstep")
+        lockstep_s = settings["lockstep_s"]
+        overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
+        lockstep = graph.run_launch("planar_af", "multi_preview", overrides)
+        inprocess = results["episodes"]["inprocess"]["planar_af"]
+        if "error" not in lockstep:
+            lockstep["hops"] = graph.LOCKSTEP_HOPS
+            if lockstep_s == settings["inprocess_s"]["planar_af"]:
+                lockstep["overhead_per_step_us"] = lockstep["wall_per_step_us"] - inprocess["wall_per_step_us"]
+            computes = lockstep.get("node_compute_us", {})
+            if computes and "error" not in computes:
+                # Where a lockstep step goes: each node's own compute (median, from the bag's
+                # /diagnostics) and the rest (transport, executors, serialisation, waiting).
+                total = sum(value["median_us"] for value in computes.values())
+                lockstep["node_compute_sum_us"] = total
+                lockstep["residual_per_step_us"] = lockstep["wall_per_step_us"] - total
+            results["node_peak_rss_mib"] = lockstep.get("node_peak_rss_mib", {})
+        results["episodes"]["graph_lockstep"] = {"planar_af": lockstep}
+        _log(f"planar_af: node graph, realtime 100 Hz for {settings['realtime_s']} s")
+        realtime = graph.run_launch(
+            "planar_af", "multi_preview",
+            ["simulation.step_s=0.01", f"simulation.duration_s={settings['realtime_s']}"], realtime=True,
+        )
+        results["episodes"]["graph_realtime"] = {"planar_af": realtime}
+    if peer == "pink":
+        results["peer"] = {"episodes": {}, "compute_per_step_us": {}}
+        if not pink_version:
+            results["peer"]["error"] = "pink not installed (pip install -e .[peer])"
+        else:
+            for name in SCENARIOS:
+                runs, computes = {}, {}
+                for runner in ("multi_preview", "predictive1", "pink"):
+                    _log(f"{name}: side-by-side episode, {runner}")
+                    run_result = peer_module.run_compared_episode(name, runner, settings["peer_s"][name])
+                    runs[runner] = run_result.summary
+                    computes[runner] = _stats_dict(run_result.compute)
+                results["peer"]["episodes"][name] = runs
+                results["peer"]["compute_per_step_us"][name] = computes
+    results["bench_wall_s"] = time.perf_counter() - started
+    try:
+        results["machine"]["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        pass
+    from avoidman_ros.bench.targets import evaluate
+
+    results["targets"] = [check.to_dict() for check in evaluate(results)]
+    return results
+
+
+def report(results: dict) -> list[str]:
+    """The printed report: machine, figures (median / p99 µs), episodes, targets."""
+    from avoidman_ros.bench.targets import TargetCheck, format_checks, format_value
+
+    machine = results["machine"]
+    lines = [
+        f"avoidman-bench{' --quick' if results['quick'] else ''}: {machine['date_utc']}, {machine['cpu']}, "
+        f"{machine['cores']} cores, {machine['memory_gib']} GiB, load {machine['load_average_1_5_15']}"
+        f" (at the end {machine.get('load_average_at_end', 'n/a')})",
+        f"python {machine['python']}, numpy {machine['numpy']}, pinocchio {machine['pinocchio']}, pink: {results['pink']}",
+        "",
+        f"{'figure':<44} {'pa10_straight':>22} {'planar_af':>22}",
+        f"{'(µs per call: median / p99)':<44} {'':>22} {'':>22}",
+    ]
+    compute = results["compute"]
+    keys: list[tuple[str, tuple[str, ...]]] = []
+    for mode in compute[SCENARIOS[0]]["controller_step_us"]:
+        keys.append((f"controller_step_us[{mode}]", ("controller_step_us", mode)))
+    extra = [k for k in compute[SCENARIOS[0]] if k != "controller_step_us"]
+    keys += [(k, (k,)) for k in extra]
+
+    def cell(name: str, path: tuple[str, ...]) -> str:
+        node = compute.get(name, {})
+        for key in path:
+            node = node.get(key, {}) if isinstance(node, dict) else {}
+        if not node:
+            return "n/a"
+        return f"{format_value(node['median_us'])} / {format_value(node['p99_us'])}"
+
+    for label, path in keys:
+        lines.append(f"{label:<44} {cell(SCENARIOS[0], path):>22} {cell(SCENARIOS[1], path):>22}")
+    lines.append("")
+    lines.append("episodes (multi_preview)                      steps   sim s  wall s   × real time  wall/step µs")
+    for kind in ("inprocess", "graph_lockstep", "graph_realtime"):
+        for name, summary in results["episodes"].get(kind, {}).items():
+            if "error" in summary:
+                lines.append(f"  {kind:<12} {name:<30} error: {summary['error']}")
+                continue
+            lines.append(
+                f"  {kind:<12} {name:<30} {summary['steps']:>6} {summary['sim_time']:>7.1f} {summary['wall_time']:>7.2f}"
+                f" {format_value(summary['realtime_factor']):>12} {summary['wall_per_step_us']:>13.0f}"
+                + (f"   missed {summary['missed_deadlines']}, stale {summary['stale_commands']}" if "missed_deadlines" in summary else "")
+            )
+    if "dds_roundtrip_us" in results:
+        dds = results["dds_roundtrip_us"]
+        if "error" in dds:
+            lines.append(f"dds_roundtrip_us: error: {dds['error']}")
+        else:
+            lines.append(f"dds_roundtrip_us (JointState, 2 processes, loopback): median {dds['median_us']:.0f}, p99 {dds['p99_us']:.0f}")
+    lockstep = results["episodes"].get("graph_lockstep", {}).get("planar_af", {})
+    if lockstep.get("node_compute_us") and "error" not in lockstep["node_compute_us"]:
+        parts = ", ".join(f"{name} {value['median_us']:.0f}" for name, value in lockstep["node_compute_us"].items())
+        lines.append(
+            f"lockstep step (µs, medians): nodes' own compute {parts}; sum {lockstep['node_compute_sum_us']:.0f},"
+            f" rest (transport, executors, waiting) {lockstep['residual_per_step_us']:.0f}"
+        )
+    if results.get("node_peak_rss_mib"):
+        rss = ", ".join(f"{name} {value:.0f}" for name, value in results["node_peak_rss_mib"].items())
+        lines.append(f"node peak RSS (MiB, VmHWM): {rss}")
+    peer = results.get("peer")
+    if peer:
+        lines.append("")
+        if "error" in peer:
+            lines.append(f"peer: {peer['error']}")
+        else:
+            lines.append("peer side by side        runner          collided  min clearance m  mean AMSIP  tracking RMS mm  compute/step µs (median / p99)")
+            for name, runs in peer["episodes"].items():
+                for runner, summary in runs.items():
+                    timing = peer["compute_per_step_us"][name][runner]
+                    clearance = "n/a" if summary["min_clearance"] is None else f"{summary['min_clearance']:.4f}"
+                    lines.append(
+                        f"  {name:<22} {runner:<15} {str(summary['collided']):<9} {clearance:>15} {summary['amsip_mean']:>11.4g}"
+                        f" {1e3 * summary['tracking_rms']:>16.3f} {timing['median_us']:>12.0f} / {timing['p99_us']:.0f}"
+                    )
+    lines.append("")
+    lines += format_checks([TargetCheck(**c) for c in results["targets"]])
+    lines.append(f"bench wall time {results['bench_wall_s']:.0f} s")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    arguments = parser.parse_args(argv)
+    results = run(arguments.quick, arguments.peer, arguments.skip_graph)
+    from avoidman_ros.bench.peer import pink_available
+
+    if arguments.peer == "pink" and not pink_available():
+        print("avoidman-bench: pink not installed (pip install -e .[peer]); the peer runs are skipped", file=sys.stderr)
+    print("\n".join(report(results)))
+    if arguments.json is not None:
+        with open(arguments.json, "w") as stream:
+            json.dump(results, stream, indent=2, default=float)
+            stream.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

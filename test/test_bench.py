@@ -1,0 +1,75 @@
+"""avoidman-bench plumbing (not the figures): targets, report, and pink as an optional peer."""
+
+from __future__ import annotations
+
+import builtins
+
+from avoidman_ros.bench import peer
+from avoidman_ros.bench.targets import TargetCheck, evaluate, format_checks
+from avoidman_ros.cli import bench
+
+
+def _stats(median):
+    return {"median_us": median, "p99_us": 2 * median, "mean_us": median, "min_us": median, "cpu_median_us": median, "repetitions": 10}
+
+
+def _results(pink: bool) -> dict:
+    modes = ("local", "potential", "single_preview", "multi_preview", "predictive1", "predictive2")
+    steps = {mode: _stats(40.0) for mode in modes}
+    pa10 = {"controller_step_us": steps, "planner_generation_us": _stats(6000.0)}
+    if pink:
+        pa10["pink_solve_ik_us[quadprog]"] = _stats(80.0)
+    episode = {"steps": 100, "sim_time": 3.0, "wall_time": 0.5, "realtime_factor": 6.0, "wall_per_step_us": 5000.0}
+    lockstep = dict(episode, realtime_factor=2.0, wall_per_step_us=15000.0, overhead_per_step_us=10000.0, hops=4)
+    realtime = dict(episode, steps=1000, sim_time=10.0, missed_deadlines=5, stale_commands=20)
+    return {
+        "machine": {"date_utc": "2026-01-01 00:00 UTC", "cpu": "cpu", "cores": 2, "memory_gib": 1.0,
+                    "load_average_1_5_15": [0.0, 0.0, 0.0], "python": "3", "numpy": "2", "pinocchio": "4"},
+        "quick": True, "pink": "4" if pink else "pink not installed",
+        "compute": {"pa10_straight": pa10, "planar_af": {"controller_step_us": steps}},
+        "episodes": {"inprocess": {"planar_af": episode}, "graph_lockstep": {"planar_af": lockstep},
+                     "graph_realtime": {"planar_af": realtime}},
+        "dds_roundtrip_us": _stats(300.0), "bench_wall_s": 1.0,
+    }
+
+
+def test_targets_are_checked_against_their_numbers():
+    checks = {c.name: c for c in evaluate(_results(pink=True))}
+    assert checks["PA10 controller step, multi_preview (µs, median)"].met is True
+    assert checks["PA10 controller step, potential (µs, median)"].met is True  # 40 <= 150
+    assert checks["PA10 multi_preview step faster than pink solve_ik"].met is True  # 40 < 80
+    assert checks["PA10 planner generation p=3 × 64 (µs, median)"].met is False
+    assert checks["planar_af in-process episode (× real time)"].met is False
+    overhead = checks["planar_af graph overhead per step (µs)"]
+    assert overhead.met is False and "1800" in overhead.target  # 3 × 4 hops × 300/2
+    realtime = next(c for c in checks.values() if c.name.startswith("planar_af realtime 100 Hz"))
+    assert realtime.value == 0.5 and realtime.met is True
+
+
+def test_without_pink_the_comparison_says_so():
+    results = _results(pink=False)
+    checks = evaluate(results)
+    versus = [c for c in checks if "faster than pink" in c.name]
+    assert versus and all(c.met is None and c.note == "pink not installed" for c in versus)
+    results["targets"] = [c.to_dict() for c in checks]
+    text = "\n".join(bench.report(results))
+    assert "pink: pink not installed" in text
+    assert "not measured" in text
+
+
+def test_pink_available_is_none_without_pink(monkeypatch):
+    real_import = builtins.__import__
+
+    def without_pink(name, *args, **kwargs):
+        if name == "pink" or name.startswith("pink."):
+            raise ImportError("No module named 'pink'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", without_pink)
+    assert peer.pink_available() is None
+
+
+def test_format_checks_counts_results():
+    lines = format_checks([TargetCheck("a", 1.0, "≤ 2", True), TargetCheck("b", None, "≤ 2", None, "why")])
+    assert lines[-1] == "1 met, 0 missed, 1 not measured"
+    assert "(why)" in lines[2]

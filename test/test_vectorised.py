@@ -1,0 +1,226 @@
+"""The vectorised (batched, closed-form) paths of issue 6 equal the reference paths to 1e-9.
+
+References: pinocchio for kinematics and Jacobians (one configuration at a time), the
+pseudo-inverse projector + an SVD of every avoidance matrix for the ellipsoid volumes, every
+primitive queried on its own for the clearances, the full clearance query for the potential, and
+plain one-step-at-a-time bisection for the grouped (k-section) bisection.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from avoidman_ros.core import avoidance, geometry
+from avoidman_ros.core.amsip import AmsipEvaluator, _generic_ranks
+from avoidman_ros.core.controllers import ControllerInput, ControllerParameters, PotentialController
+from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Sphere, rpy_to_rotation
+from avoidman_ros.core.potential import FirasPotential, ObstaclePotential, compute_link_clearances
+from avoidman_ros.core.robot import HandTarget
+from avoidman_ros.core.robots import load_robot
+from conftest import random_configurations
+
+TOLERANCE = 1e-9
+ROBOTS = ("planar4_025", "planar4_100", "planar7_025", "pa10")
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request):
+    return load_robot(request.param)
+
+
+def _special_configurations(robot):
+    """Singular and rank-deficient configurations next to random ones."""
+    q = [np.zeros(robot.nq)]
+    if robot.nq == 4:
+        q.append(np.array([0.4, 0.0, 0.5, 0.9]))  # link 2's avoidance ellipse degenerates
+    return np.array(q)
+
+
+def _configurations(robot, count=64, seed=7):
+    return np.concatenate([random_configurations(robot, count, seed), _special_configurations(robot)])
+
+
+def test_batched_kinematics_equal_pinocchio(robot):
+    q_all = _configurations(robot)
+    state = robot.compute_chain_state(q_all)
+    jacobians = robot.kinematics.compute_link_point_jacobians(state)
+    task = robot.compute_batch_task_jacobians(state)
+    task_reused = robot.compute_batch_task_jacobians(state, jacobians)
+    for b, q in enumerate(q_all):
+        np.testing.assert_allclose(state.link_points_m[b], robot.compute_link_points(q), atol=TOLERANCE, rtol=0)
+        np.testing.assert_allclose(jacobians[b], robot.compute_link_point_jacobians(q), atol=TOLERANCE, rtol=0)
+        position, rotation = robot.compute_hand_pose(q)
+        np.testing.assert_allclose(state.hand_rotation[b], rotation, atol=TOLERANCE, rtol=0)
+        np.testing.assert_allclose(task[b], robot.compute_task_jacobian(q), atol=TOLERANCE, rtol=0)
+        # Single-configuration batch (B = 1) too.
+        one = robot.compute_chain_state(q[None])
+        np.testing.assert_allclose(one.link_points_m[0], state.link_points_m[b], atol=1e-15, rtol=0)
+    np.testing.assert_array_equal(task, task_reused)
+
+
+def _reference_volumes(robot, q_all, nominal):
+    """Pinocchio Jacobians, N = I − J⁺J, SVD of every ¹M_i, det(J Jᵀ)."""
+    ranks, volumes, manipulability = [], [], []
+    for q in q_all:
+        tips = avoidance.intermediate_tip_jacobians(robot.compute_link_point_jacobians(q), robot.workspace_dimension)
+        task = robot.compute_task_jacobian(q)
+        matrices = avoidance.compute_first_avoidance_matrices(tips, avoidance.compute_null_space_projector(task))
+        r, v = avoidance.compute_ellipsoid_volumes(matrices[None], nominal_ranks=nominal)
+        ranks.append(r[0])
+        volumes.append(v[0])
+        manipulability.append(float(avoidance.compute_manipulability(task)))
+    return np.array(ranks), np.array(volumes), np.array(manipulability)
+
+
+def test_closed_form_volumes_equal_svd_reference(robot):
+    q_all = _configurations(robot, count=200, seed=11)
+    nominal = _generic_ranks(robot)
+    state = robot.compute_chain_state(q_all)
+    jacobians = robot.kinematics.compute_link_point_jacobians(state)
+    tips = avoidance.intermediate_tip_jacobians(jacobians, robot.workspace_dimension)
+    ranks, volumes, manipulability = avoidance.compute_batch_avoidance_volumes(
+        tips, robot.compute_batch_task_jacobians(state, jacobians), nominal
+    )
+    reference_ranks, reference_volumes, reference_manipulability = _reference_volumes(robot, q_all, nominal)
+    np.testing.assert_array_equal(ranks, reference_ranks)
+    np.testing.assert_allclose(volumes, reference_volumes, atol=TOLERANCE, rtol=0)
+    np.testing.assert_allclose(manipulability, reference_manipulability, atol=TOLERANCE, rtol=0)
+
+
+def test_rank_deficient_task_takes_the_reference_path(planar4_long):
+    # Stretched planar arm: J_n has rank 1, N has rank 3; the QR basis would miss a direction.
+    q_all = np.array([[0.0, 0.0, 0.0, 0.0], [0.3, -0.2, 0.4, 0.1]])
+    nominal = _generic_ranks(planar4_long)
+    state = planar4_long.compute_chain_state(q_all)
+    jacobians = planar4_long.kinematics.compute_link_point_jacobians(state)
+    tips = avoidance.intermediate_tip_jacobians(jacobians, 2)
+    ranks, volumes, _ = avoidance.compute_batch_avoidance_volumes(tips, planar4_long.compute_batch_task_jacobians(state), nominal)
+    reference_ranks, reference_volumes, _ = _reference_volumes(planar4_long, q_all, nominal)
+    np.testing.assert_array_equal(ranks, reference_ranks)
+    np.testing.assert_allclose(volumes, reference_volumes, atol=TOLERANCE, rtol=0)
+
+
+def _scene(robot):
+    points = robot.compute_link_points(np.full(robot.nq, 0.3))
+    middle = points[len(points) // 2]
+    return (
+        Box(middle + np.array([0.1, 0.05, 0.0]), np.array([0.05, 0.08, 0.3]), rpy_to_rotation([0.1, 0.2, 0.3])),
+        Cylinder(middle + np.array([-0.1, 0.1, 0.0]), 0.03, 0.4),
+        Cylinder(middle + np.array([0.05, -0.12, 0.05]), 0.05, 0.05, rpy_to_rotation([1.2, 0.0, 0.4])),
+        Sphere(middle + np.array([0.0, 0.15, 0.0]), 0.04),
+        Capsule(middle - 0.1, middle + np.array([0.0, 0.0, 0.1]), 0.02),
+        HalfSpace(np.array([0.0, 1.0, 0.0]), middle[1] - 0.5),
+    )
+
+
+def test_amsip_batch_equals_reference(robot):
+    obstacles = _scene(robot)
+    firas = FirasPotential(1e-3, 0.2)
+    links = range(1, robot.nq)
+    evaluator = AmsipEvaluator(robot, ObstaclePotential(obstacles, firas, robot.link_radius_m, links))
+    q_all = _configurations(robot, count=48, seed=3)
+    batch = evaluator.compute_batch(q_all)
+    _, reference_volumes, reference_manipulability = _reference_volumes(robot, q_all, evaluator.nominal_ranks)
+    np.testing.assert_allclose(batch.volumes, reference_volumes, atol=TOLERANCE, rtol=0)
+    np.testing.assert_allclose(batch.manipulability, reference_manipulability, atol=TOLERANCE, rtol=0)
+    for b, q in enumerate(q_all):
+        points = robot.compute_link_points(q)  # pinocchio
+        for k, primitive in enumerate(obstacles):
+            for row, link in enumerate(links):
+                one = primitive.compute_segment_distance(points[link - 1], points[link])
+                assert batch.clearances.clearance_m[b, row, k] == pytest.approx(
+                    float(one.signed_distance_m) - robot.link_radius_m, abs=TOLERANCE
+                )
+        clearance = batch.clearances.clearance_m[b]
+        expected_u = 0.0 - float(np.sum(firas.compute_value(clearance)))
+        assert batch.potential[b] == pytest.approx(expected_u, abs=TOLERANCE, rel=1e-9)
+
+
+def test_grouped_primitives_equal_one_at_a_time(pa10):
+    obstacles = _scene(pa10)
+    state = pa10.compute_chain_state(random_configurations(pa10, 40, seed=5))
+    grouped = compute_link_clearances(state, obstacles, 0.06, range(1, 7))
+    for k, primitive in enumerate(obstacles):
+        alone = compute_link_clearances(state, [primitive], 0.06, range(1, 7))
+        np.testing.assert_allclose(grouped.clearance_m[..., k], alone.clearance_m[..., 0], atol=1e-12, rtol=0)
+        np.testing.assert_allclose(grouped.gradient[..., k, :], alone.gradient[..., 0, :], atol=1e-12, rtol=0)
+
+
+def test_near_clearances_give_the_same_potential_and_gradient(pa10):
+    obstacles = _scene(pa10)
+    potential = ObstaclePotential(obstacles, FirasPotential(1e-3, 0.1), pa10.link_radius_m, range(1, 7))
+    q_all = random_configurations(pa10, 60, seed=9)
+    state = pa10.compute_chain_state(q_all)
+    jacobians = pa10.kinematics.compute_link_point_jacobians(state)
+    full = potential.compute_clearances(state)
+    near = potential.compute_near_clearances(state)
+    exact = np.isfinite(near.clearance_m)
+    assert 0 < exact.sum() < exact.size  # some pairs culled, some kept
+    np.testing.assert_array_equal(near.clearance_m[exact], full.clearance_m[exact])
+    assert np.all(full.clearance_m[~exact] > potential.firas.influence_distance_m)
+    np.testing.assert_allclose(potential.compute_potential(near), potential.compute_potential(full), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(
+        potential.compute_potential_gradient(near, jacobians), potential.compute_potential_gradient(full, jacobians),
+        atol=1e-12, rtol=0,
+    )
+
+
+def test_potential_controller_equals_the_full_clearance_gradient(pa10):
+    obstacles = _scene(pa10)
+    parameters = ControllerParameters(potential_gain=1e-3, influence_distance_m=0.1, joint_limit_gain=0.0)
+    controller = PotentialController(pa10, parameters)
+    reference = ObstaclePotential(obstacles, controller.firas, pa10.link_radius_m, range(1, 7))
+    for q in random_configurations(pa10, 20, seed=13):
+        position, _ = pa10.compute_hand_pose(q)
+        target = HandTarget(position, np.array([0.0, 0.0, -1.0]))
+        controller_input = ControllerInput(0.0, q, np.zeros((0, 7)), target, np.zeros(5), None, obstacles)
+        controller.task_kinematics.compute_task_state(q, target)
+        gradient = controller.compute_potential_gradient(controller_input)
+        state = pa10.compute_chain_state(q[None])
+        expected = reference.compute_potential_gradient(
+            reference.compute_clearances(state), pa10.kinematics.compute_link_point_jacobians(state)
+        )[0]
+        np.testing.assert_allclose(gradient, expected, atol=TOLERANCE, rtol=0)
+
+
+def test_cylinder_side_fast_path_equals_the_general_search():
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        radius = np.full(500, rng.uniform(0.02, 0.5))
+        half = np.full(500, rng.uniform(0.1, 1.0))
+        a = rng.normal(size=(500, 3)) * 0.8
+        d = rng.normal(size=(500, 3)) * rng.uniform(0.05, 1.0)
+        fast = geometry._cylinder_segment_fraction(a.copy(), d.copy(), radius, half, geometry.BISECTION_ITERATIONS)
+        general = geometry._cylinder_general_fraction(a, d, radius, half, geometry.BISECTION_ITERATIONS)
+        sd_fast = geometry._cylinder_sd_local(a + fast[:, None] * d, radius, half)
+        sd_general = geometry._cylinder_sd_local(a + general[:, None] * d, radius, half)
+        np.testing.assert_allclose(sd_fast, sd_general, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("size", [3, 40, 300, 2000])
+def test_k_section_equals_plain_bisection(size, monkeypatch):
+    rng = np.random.default_rng(size)
+    minimiser = rng.uniform(-0.2, 1.2, size)
+    curvature = rng.uniform(0.1, 5.0, size)
+
+    def slope(t):
+        return curvature * (t - minimiser)
+
+    grouped = geometry._bisect_convex(slope, (size,), 16)
+    monkeypatch.setattr(geometry, "_bits_per_round", lambda count: 1)
+    plain = geometry._bisect_convex(slope, (size,), 16)
+    for x, y in zip(grouped, plain):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_scalar_box_fraction_equals_the_vectorised_one():
+    rng = np.random.default_rng(31)
+    a = rng.normal(size=(4000, 3)) * 1.2
+    d = rng.normal(size=(4000, 3)) * rng.uniform(0.01, 2.0, (4000, 1))
+    d[:200] = 0.0  # zero-length segments
+    d[200:400, 1] = 0.0  # parallel to a face
+    h = rng.uniform(0.05, 1.0, (4000, 3))
+    vectorised = geometry._box_segment_fraction(a, d, h)
+    scalar = np.array([geometry._box_segment_fraction_scalar(*row) for row in zip(a.tolist(), d.tolist(), h.tolist())])
+    np.testing.assert_array_equal(scalar, vectorised)
