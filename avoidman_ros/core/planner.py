@@ -1269,7 +1269,9 @@ class RedundancyPlanner(abc.ABC):
 
         def check(levels: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
             if not callable(evaluators):
-                clearances = compute_transition_clearances(self.robot, evaluators, starts, ends, self.transition_samples)
+                clearances = compute_transition_clearances(
+                    self.robot, evaluators, starts, ends, self.transition_samples
+                )
                 return clearances > self.transition_clearance_m
             passable = np.zeros(levels.size, dtype=bool)
             for level in np.unique(levels):  # one evaluator (obstacle set) per level
@@ -1893,7 +1895,9 @@ __all__ = [
     "PlannerOutput",
     "ReachableSequence",
     "RedundancyPlanner",
+    "TransitionCheck",
     "build_amsip_evaluator",
     "compute_reachable_sequence",
+    "compute_transition_clearances",
     "make_redundancy_parametrization",
 ]
