@@ -69,6 +69,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=15)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--variant-seeds", type=int, default=5, help="seeds of the predictive2 m = 20 variant")
     parser.add_argument("--out", default="docs/experiments.json")
     parser.add_argument("--skip-planar", action="store_true")
     parser.add_argument("--skip-pa10", action="store_true")
@@ -78,6 +79,10 @@ def main() -> None:
         jobs += [("planar_af", mode, 0, ()) for mode in PLANAR_MODES]
     if not arguments.skip_pa10:
         jobs += [(s, m, seed, ()) for s in PA10_SCENARIOS for m in PA10_MODES for seed in range(arguments.seeds)]
+        # predictive2 differencing over m = 20 steps (delta = t-hat) instead of the seeds' h: the
+        # seeds' eq.14 loop is unstable at these gains (controllers.PredictiveController).
+        variant = ("modes.predictive2.prediction_difference_steps=20",)
+        jobs += [(s, "predictive2", seed, variant) for s in PA10_SCENARIOS for seed in range(arguments.variant_seeds)]
     started = time.perf_counter()
     with ProcessPoolExecutor(arguments.workers) as pool:
         results = list(pool.map(run_one, jobs))
@@ -91,7 +96,8 @@ def main() -> None:
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in results:
         if r["scenario"] in PA10_SCENARIOS:
-            groups.setdefault((r["scenario"], r["mode"]), []).append(r)
+            label = r["mode"] + (" (m = 20)" if r["overrides"] else "")
+            groups.setdefault((r["scenario"], label), []).append(r)
     if groups:
         print(format_pa10(groups))
     print(f"\n{len(jobs)} runs in {time.perf_counter() - started:.0f} s wall with {arguments.workers} workers")
