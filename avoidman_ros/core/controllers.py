@@ -46,8 +46,11 @@ Choices made here (ALGORITHMS leaves them open):
   null-space share) is kept, only the speed drops (``speed_scaled``).
 
 Speed: one pinocchio pass (``computeJointJacobians`` + the hand frame) and one 5×7 SVD per step;
-the batched :class:`~avoidman_ros.core.kinematics.SerialChainKinematics` at B = 1 is about 100×
-slower than pinocchio for one configuration, so it is not used here.
+the batched :class:`~avoidman_ros.core.kinematics.SerialChainKinematics` at B = 1 is still about
+10× slower than pinocchio for one configuration (numpy's per-call overhead), so it is not used
+here. The potential mode computes exact closest points only for the link–obstacle pairs that a
+cheap slab bound cannot place beyond ρ₀
+(:meth:`~avoidman_ros.core.potential.ObstaclePotential.compute_near_clearances`).
 """
 
 from __future__ import annotations

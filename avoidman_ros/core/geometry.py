@@ -119,18 +119,32 @@ def _to_local(x: FloatArray, center: FloatArray, rotation: FloatArray) -> FloatA
     return _direction_to_local(x - center, rotation)
 
 
-# Rotations of (..., 3) vectors by (..., 3, 3) matrices as three broadcast multiply-adds: a
-# batched ``@`` of 1 × 3 by 3 × 3 matrices pays numpy's per-matrix overhead for every segment.
+# Rotations of many vectors. A batched ``@`` of 1 × 3 by 3 × 3 matrices pays numpy's per-matrix
+# overhead for every vector, so vectors are gathered into (N, 3) blocks multiplied by one matrix
+# per primitive (one BLAS call each); the result equals the row-by-row product to rounding.
+
+
+def _rotate_rows(v: FloatArray, rotation: FloatArray) -> FloatArray:
+    """``v @ rotation`` for v (..., 3) and rotation (3, 3), or (..., K, 3) and (K, 3, 3)."""
+    if rotation.ndim == 2:
+        return (v.reshape(-1, 3) @ rotation).reshape(v.shape)
+    if rotation.ndim == 3 and v.ndim >= 2 and v.shape[-2] == rotation.shape[0]:
+        count = rotation.shape[0]
+        blocks = np.moveaxis(v.reshape(-1, count, 3), 1, 0)  # (K, N, 3)
+        return np.moveaxis(blocks @ rotation, 0, 1).reshape(v.shape)
+    return (v[..., None, :] @ rotation)[..., 0, :]
 
 
 def _direction_to_local(v: FloatArray, rotation: FloatArray) -> FloatArray:
     """``v @ R`` (components in the frame whose axes are R's columns)."""
-    return v[..., 0, None] * rotation[..., 0, :] + v[..., 1, None] * rotation[..., 1, :] + v[..., 2, None] * rotation[..., 2, :]
+    if rotation.ndim == 3 and v.ndim >= 2 and v.shape[-2] == 1 and rotation.shape[0] != 1:
+        v = np.broadcast_to(v, v.shape[:-2] + (rotation.shape[0], 3))
+    return _rotate_rows(v, rotation)
 
 
 def _direction_to_world(v: FloatArray, rotation: FloatArray) -> FloatArray:
     """``R @ v``."""
-    return v[..., 0, None] * rotation[..., :, 0] + v[..., 1, None] * rotation[..., :, 1] + v[..., 2, None] * rotation[..., :, 2]
+    return _rotate_rows(v, np.swapaxes(rotation, -1, -2))
 
 
 def _closest_fraction(start: FloatArray, direction: FloatArray, point: FloatArray) -> FloatArray:
@@ -535,15 +549,23 @@ def _box_segment_fraction(a: FloatArray, d: FloatArray, h: FloatArray) -> FloatA
     t* = 0).
     """
     count = a.shape[0]
+    moving = np.flatnonzero(d.any(axis=1))
+    if moving.size < count:
+        # Zero-length segments (coincident joint origins, e.g. the PA10's shoulder and wrist):
+        # every candidate ties and t* = 0, as the general path below would return.
+        t = np.zeros(count)
+        if moving.size:
+            t[moving] = _box_segment_fraction(a[moving], d[moving], h[moving])
+        return t
     if count <= _BOX_SCALAR_ROWS:
         rows = zip(a.tolist(), d.tolist(), h.tolist())
         return np.array([_box_segment_fraction_scalar(*row) for row in rows], dtype=np.float64).reshape(count)
     knots = np.zeros((count, 8))
     knots[:, 1] = 1.0
-    moving = d != 0.0
+    moving_axes = d != 0.0
     # Breakpoints (±h_i − a_i)/d_i; an axis the segment does not move along has none (0).
-    np.divide(h - a, d, out=knots[:, 2:5], where=moving)
-    np.divide(-h - a, d, out=knots[:, 5:8], where=moving)
+    np.divide(h - a, d, out=knots[:, 2:5], where=moving_axes)
+    np.divide(-h - a, d, out=knots[:, 5:8], where=moving_axes)
     np.minimum(np.maximum(knots, 0.0, out=knots), 1.0, out=knots)
     knots.sort(axis=1)
     a3, d3, h3 = a[:, None, :], d[:, None, :], h[:, None, :]
@@ -743,27 +765,32 @@ def _cylinder_sd_local(p: FloatArray, radius: FloatArray, half_length: FloatArra
 
 
 def _cylinder_point_local(p: FloatArray, radius: FloatArray, half_length: FloatArray):
-    rho = np.hypot(p[..., 0], p[..., 1])
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    rho = np.hypot(x, y)
     radial_excess = rho - radius
-    axial_excess = np.abs(p[..., 2]) - half_length
+    axial_excess = np.abs(z) - half_length
     out_r = np.maximum(radial_excess, 0.0)
     out_z = np.maximum(axial_excess, 0.0)
     outside_norm = np.hypot(out_r, out_z)
     sd = outside_norm + np.minimum(np.maximum(radial_excess, axial_excess), 0.0)
 
-    on_axis = rho <= _TINY
-    safe_rho = np.where(on_axis, 1.0, rho)
     # On the axis every radial direction is a subgradient; the local x axis is one.
-    e_rho_x = np.where(on_axis, 1.0, p[..., 0] / safe_rho)
-    e_rho_y = np.where(on_axis, 0.0, p[..., 1] / safe_rho)
-    e_rho = np.stack([e_rho_x, e_rho_y, np.zeros_like(rho)], axis=-1)
-    e_z = _sign_nonnegative(p[..., 2])[..., None] * _EYE3[2]
-
+    on_axis = rho <= _TINY
+    inverse_rho = 1.0 / np.where(on_axis, 1.0, rho)
+    e_rho_x = np.where(on_axis, 1.0, x * inverse_rho)
+    e_rho_y = np.where(on_axis, 0.0, y * inverse_rho)
+    # Outside: (out_r e_ρ + out_z e_z) / |(out_r, out_z)|; inside (and on the surface) the
+    # nearer face's normal: e_ρ where the radial excess is the larger, else e_z.
     outside = outside_norm > 0.0
-    safe_norm = np.where(outside, outside_norm, 1.0)[..., None]
-    gradient_outside = (out_r[..., None] * e_rho + out_z[..., None] * e_z) / safe_norm
-    gradient_inside = np.where((radial_excess >= axial_excess)[..., None], e_rho, e_z)
-    return sd, np.where(outside[..., None], gradient_outside, gradient_inside)
+    inverse_norm = 1.0 / np.where(outside, outside_norm, 1.0)
+    radial_inside = radial_excess >= axial_excess
+    weight_rho = np.where(outside, out_r * inverse_norm, radial_inside)
+    weight_z = np.where(outside, out_z * inverse_norm, ~radial_inside) * _sign_nonnegative(z)
+    gradient = np.empty(p.shape)
+    np.multiply(weight_rho, e_rho_x, out=gradient[..., 0])
+    np.multiply(weight_rho, e_rho_y, out=gradient[..., 1])
+    gradient[..., 2] = weight_z
+    return sd, gradient
 
 
 def _cylinder_segment_fraction(
@@ -1062,45 +1089,6 @@ class Capsule(Primitive):
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Capsule:
         return cls(**_read_fields(d, cls.type_name, ("start_m", "end_m", "radius_m")))
-
-
-def compute_segment_segment_distance(
-    start: FloatArray, direction: FloatArray, axis_start: FloatArray, axis_end: FloatArray
-) -> FloatArray:
-    """Distance only between segments ``start + s·direction`` and ``axis_start–axis_end`` (broadcast).
-
-    The candidates of :meth:`Capsule._segment_kernel` without the closest points and the
-    gradient: a cheap exact distance, e.g. for bounding-volume culling.
-    """
-    axis = axis_end - axis_start
-    r = start - axis_start
-    aa = _dot(direction, direction)
-    ee = _dot(axis, axis)
-    ae = _dot(direction, axis)
-    ar = _dot(direction, r)
-    er = _dot(axis, r)
-    denom = aa * ee - ae * ae
-    safe = np.where(denom > 0.0, denom, np.inf)
-    safe_aa = np.where(aa > 0.0, aa, np.inf)
-    safe_ee = np.where(ee > 0.0, ee, np.inf)
-    zeros = np.zeros_like(denom)
-    ones = zeros + 1.0
-    s_candidates = np.stack([
-        zeros,
-        ones,
-        np.minimum(np.maximum(-ar / safe_aa, 0.0), 1.0),
-        np.minimum(np.maximum((ae - ar) / safe_aa, 0.0), 1.0),
-        np.minimum(np.maximum((ae * er - ar * ee) / safe, 0.0), 1.0),
-    ])
-    t_candidates = np.stack([
-        np.minimum(np.maximum(er / safe_ee, 0.0), 1.0),
-        np.minimum(np.maximum((er + ae) / safe_ee, 0.0), 1.0),
-        zeros,
-        ones,
-        np.minimum(np.maximum((aa * er - ae * ar) / safe, 0.0), 1.0),
-    ])
-    gaps = (r + s_candidates[..., None] * direction) - t_candidates[..., None] * axis
-    return np.sqrt(np.min(_dot(gaps, gaps), axis=0))
 
 
 @dataclass(frozen=True, eq=False)

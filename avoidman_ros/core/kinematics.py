@@ -3,7 +3,9 @@
 A genetic-algorithm population needs the link points and Jacobians of many configurations per
 control period; calling pinocchio once per individual costs a Python round trip each. This module
 extracts the chain (fixed joint placements, joint axes, hand placement) from the pinocchio model
-once and evaluates whole batches with numpy. Tests check it against pinocchio to 1e-9.
+once and evaluates whole batches with numpy: all joint transforms at once from precomputed
+Rodrigues terms, one batched 4 × 4 product per joint, Jacobian columns as explicit cross
+products. Tests check it against pinocchio to 1e-9 (test_robot, test_vectorised).
 """
 
 from __future__ import annotations
@@ -18,24 +20,6 @@ _AXIS_BY_SHORTNAME = {
     "JointModelRY": (0.0, 1.0, 0.0),
     "JointModelRZ": (0.0, 0.0, 1.0),
 }
-
-
-def _rotation_about_axes(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for one unit axis and a batch of angles.
-
-    Args:
-        axes: Unit axis, shape (3,).
-        angles: Angles in rad, shape (B,).
-
-    Returns:
-        Rotation matrices, shape (B, 3, 3).
-    """
-    x, y, z = axes
-    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    outer = np.outer(axes, axes)
-    cosines = np.cos(angles)[:, None, None]
-    sines = np.sin(angles)[:, None, None]
-    return cosines * np.eye(3) + sines * skew + (1.0 - cosines) * outer
 
 
 @dataclass(frozen=True)
