@@ -26,7 +26,7 @@ from mcap_ros2._dynamic import generate_dynamic  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rclpy.duration import Infinite  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import get_types_from_msg  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -323,7 +323,10 @@ def test_raw_messages_keep_publish_time_and_bytes(sample_bag):
     with BagReader(sample_bag) as bag:
         raw = list(bag.raw_messages(["/joint_states"]))
     assert [m.publish_time_ns for m in raw] == [m.log_time_ns - 500 for m in raw]
-    assert raw[2].data == serialize_message(make_joint_state(2))
+    # Values, not bytes: Fast CDR leaves alignment padding uninitialised, so two serialisations of
+    # one message may differ in their pad bytes.
+    assert joint_state_values(deserialize_message(raw[2].data, JointState)) == joint_state_values(make_joint_state(2))
+    assert len(raw[2].data) == len(serialize_message(make_joint_state(2)))
 
 
 def test_rosbags_reads_the_same_values_and_qos(sample_bag):

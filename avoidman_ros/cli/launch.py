@@ -280,7 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted = False
     try:
         for name in NODE_NAMES:
-            process = nodes.start(name, params_file, environment, work, capture_stdout=(name == "simulator"))
+            nodes.start(name, params_file, environment, work, capture_stdout=(name == "simulator"))
         simulator = nodes.processes["simulator"]
         threading.Thread(target=_follow_progress, args=(simulator, progress), daemon=True).start()
         while simulator.poll() is None:

@@ -29,6 +29,8 @@ from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from avoidman_ros.core.robot import Robot, TaskKind
+
 ArrayLike = Union[np.ndarray, Sequence[float], float]
 
 TWO_PI = 2.0 * np.pi
@@ -1011,3 +1013,27 @@ class Pa10ArmAngleIK(RedundancyParametrization):
             feasible=feasible_all[rows, best] & within,
             reachable=reachable,
         )
+
+
+def make_redundancy_parametrization(robot: Robot) -> RedundancyParametrization:
+    """The default redundancy parametrisation of a registered robot (core/ik.py).
+
+    Planar arms: :class:`PlanarRedundancy` with the robot's link lengths and joint limits (the
+    seeds' (q1, q2) for n = 4, 000 §VI). PA10: :class:`Pa10ArmAngleIK` with the robot's limits and
+    tool length (ψ and 8 branches, ALGORITHMS §7).
+
+    Args:
+        robot: A robot from :func:`~avoidman_ros.core.robots.load_robot`.
+
+    Returns:
+        The parametrisation.
+    """
+    if robot.task_kind is TaskKind.PLANAR_POSITION:
+        return PlanarRedundancy(robot.link_lengths_m, robot.lower_limits_rad, robot.upper_limits_rad)
+    # |P[7] − P[6]| = d7 + tool length (DESIGN.md link-point convention).
+    tool_length_m = float(robot.link_lengths_m[-1] - PA10_DH_D_M[6])
+    return Pa10ArmAngleIK(
+        tool_length_m=tool_length_m,
+        lower_limits_rad=robot.lower_limits_rad,
+        upper_limits_rad=robot.upper_limits_rad,
+    )

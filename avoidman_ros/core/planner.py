@@ -34,11 +34,9 @@ import numpy as np
 from avoidman_ros.core.amsip import AmsipEvaluator
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.ik import (
-    PA10_DH_D_M,
+    make_redundancy_parametrization,
     IKSolution,
-    Pa10ArmAngleIK,
     Pa10Target,
-    PlanarRedundancy,
     RedundancyParametrization,
 )
 from avoidman_ros.core.potential import FirasPotential, JointLimitBarrier, ObstaclePotential
@@ -1015,30 +1013,6 @@ def _compute_verified_sequence(
 # ==============================================================================================
 # Helpers shared by the planners
 # ==============================================================================================
-
-
-def make_redundancy_parametrization(robot: Robot) -> RedundancyParametrization:
-    """The default redundancy parametrisation of a registered robot (core/ik.py).
-
-    Planar arms: :class:`PlanarRedundancy` with the robot's link lengths and joint limits (the
-    seeds' (q1, q2) for n = 4, 000 §VI). PA10: :class:`Pa10ArmAngleIK` with the robot's limits and
-    tool length (ψ and 8 branches, ALGORITHMS §7).
-
-    Args:
-        robot: A robot from :func:`~avoidman_ros.core.robots.load_robot`.
-
-    Returns:
-        The parametrisation.
-    """
-    if robot.task_kind is TaskKind.PLANAR_POSITION:
-        return PlanarRedundancy(robot.link_lengths_m, robot.lower_limits_rad, robot.upper_limits_rad)
-    # |P[7] − P[6]| = d7 + tool length (DESIGN.md link-point convention).
-    tool_length_m = float(robot.link_lengths_m[-1] - PA10_DH_D_M[6])
-    return Pa10ArmAngleIK(
-        tool_length_m=tool_length_m,
-        lower_limits_rad=robot.lower_limits_rad,
-        upper_limits_rad=robot.upper_limits_rad,
-    )
 
 
 def build_amsip_evaluator(

@@ -26,11 +26,11 @@ import yaml
 from avoidman_ros.core.camera import CameraWindow
 from avoidman_ros.core.configuration import ConfigurationError, Section, load_yaml_mapping
 from avoidman_ros.core.geometry import primitive_from_dict
-from avoidman_ros.core.ik import Pa10ArmAngleIK, PlanarRedundancy, RedundancyParametrization
+from avoidman_ros.core.ik import RedundancyParametrization, make_redundancy_parametrization
 from avoidman_ros.core.obstacles import parse_primitives
 from avoidman_ros.core.potential import compute_link_clearances
 from avoidman_ros.core.robot import Robot, TaskKind
-from avoidman_ros.core.robots import PA10_DEFAULT_TOOL_LENGTH_M, ROBOT_SPECS, list_robot_names, load_robot
+from avoidman_ros.core.robots import ROBOT_SPECS, list_robot_names, load_robot
 from avoidman_ros.core.trajectory import ArcSegment, DwellSegment, HandTrajectory, LineSegment
 from avoidman_ros.core.world import TimedObstacle, World
 
@@ -222,16 +222,10 @@ class Scenario:
 def build_redundancy(robot: Robot, tool_length_m: float | None = None) -> RedundancyParametrization:
     """Redundancy parametrisation of a robot: planar (q1..q_{n−2}) or PA10 arm angle ψ.
 
-    Args:
-        robot: The robot (its link lengths and joint limits are used).
-        tool_length_m: PA10 tool length, m (default: the registry's).
+    The robot already carries its tool (its last link length), so ``tool_length_m`` is only kept
+    for callers that pass it; see :func:`~avoidman_ros.core.ik.make_redundancy_parametrization`.
     """
-    if robot.task_kind is TaskKind.PLANAR_POSITION:
-        return PlanarRedundancy(robot.link_lengths_m, robot.lower_limits_rad, robot.upper_limits_rad)
-    tool = PA10_DEFAULT_TOOL_LENGTH_M if tool_length_m is None else tool_length_m
-    return Pa10ArmAngleIK(
-        tool_length_m=tool, lower_limits_rad=robot.lower_limits_rad, upper_limits_rad=robot.upper_limits_rad
-    )
+    return make_redundancy_parametrization(robot)
 
 
 def resolve_mode_parameters(scenario: Scenario, mode: str) -> ControllerParameters:
