@@ -17,11 +17,9 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import ColorRGBA  # noqa: E402
@@ -107,21 +105,7 @@ class CameraWindowNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = CameraWindowNode()
-    except graph.NodeConfigurationError as error:
-        print(f"camera_window: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return graph.run_node("camera_window", CameraWindowNode, args)
 
 
 if __name__ == "__main__":

@@ -17,9 +17,7 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -57,23 +55,21 @@ class ControllerNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
-        self._states: dict[int, np.ndarray] = {}
-        self._plans: dict[int, JointTrajectory] = {}
-        self._obstacles: dict[int, MarkerArray] = {}
+        self._inputs = graph.StampedInputs(("state", "plan", "obstacles") if self.uses_obstacles else ("state", "plan"))
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
 
     def on_joint_state(self, message: JointState) -> None:
-        self._states[messages.time_nanoseconds(message.header.stamp)] = np.array(message.position, dtype=float)
+        self._inputs.put("state", messages.time_nanoseconds(message.header.stamp), np.array(message.position, dtype=float))
         self._try_command()
 
     def on_plan(self, message: JointTrajectory) -> None:
-        self._plans[messages.time_nanoseconds(message.header.stamp)] = message
+        self._inputs.put("plan", messages.time_nanoseconds(message.header.stamp), message)
         self._try_command()
 
     def on_obstacles(self, message: MarkerArray) -> None:
         stamp_ns = messages.time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
-        self._obstacles[stamp_ns] = message
+        self._inputs.put("obstacles", stamp_ns, message)
         self._try_command()
 
     def _decode_plan(self, message: JointTrajectory, time_s: float, q: np.ndarray) -> PlannerOutput:
@@ -90,17 +86,11 @@ class ControllerNode(Node):
         return PlannerOutput(time_s, future_times, configurations, np.where(valid, 0.0, -np.inf), valid, [[] for _ in range(count)])
 
     def _try_command(self) -> None:
-        ready = set(self._states) & set(self._plans)
-        if self.uses_obstacles:
-            ready &= set(self._obstacles)
-        if not ready:
+        complete = self._inputs.pop_complete()
+        if complete is None:
             return
-        stamp_ns = max(ready)
-        q, plan_message = self._states[stamp_ns], self._plans[stamp_ns]
-        obstacles_message = self._obstacles.get(stamp_ns)
-        for store in (self._states, self._plans, self._obstacles):
-            for key in [key for key in store if key <= stamp_ns]:
-                del store[key]
+        stamp_ns, inputs = complete
+        q, plan_message, obstacles_message = inputs["state"], inputs["plan"], inputs.get("obstacles")
         if stamp_ns == self._last_stamp_ns:
             for publisher, message in self._cached:
                 publisher.publish(message)
@@ -127,21 +117,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = ControllerNode()
-    except graph.NodeConfigurationError as error:
-        print(f"controller: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return graph.run_node("controller", ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -10,10 +10,14 @@ by re-publishing its cached answer instead of computing again, so a re-send neve
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
@@ -140,3 +144,59 @@ class Readiness:
         self._publisher.publish(String(data=self._node.get_name()))
         self.announced = True
         self._timer.cancel()
+
+
+class StampedInputs:
+    """Latest messages per input, keyed by the stamp of the state they answer.
+
+    A node answers state k once every input for stamp k has arrived; older stamps can never be
+    answered any more (the simulator has moved on) and are dropped.
+    """
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self._stores: dict[str, dict[int, Any]] = {name: {} for name in names}
+
+    def put(self, name: str, stamp_ns: int, value: Any) -> None:
+        """Store one input."""
+        self._stores[name][stamp_ns] = value
+
+    def pop_complete(self) -> tuple[int, dict[str, Any]] | None:
+        """The newest stamp with every input present and those inputs, or None; forgets older ones."""
+        common = set.intersection(*(set(store) for store in self._stores.values()))
+        if not common:
+            return None
+        stamp_ns = max(common)
+        values = {name: store[stamp_ns] for name, store in self._stores.items()}
+        for store in self._stores.values():
+            for key in [key for key in store if key <= stamp_ns]:
+                del store[key]
+        return stamp_ns, values
+
+
+def run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Node], None] | None = None) -> int:
+    """ros2/demos-style main: init, build, spin until Ctrl-C or shutdown, clean up.
+
+    Args:
+        name: Node name for the one-line error.
+        factory: Builds the node (may raise :class:`NodeConfigurationError`).
+        args: Command-line arguments for rclpy.
+        spin: Custom spin loop (default ``rclpy.spin``).
+
+    Returns:
+        Exit status: 0, or 2 for invalid parameters (one line on stderr).
+    """
+    rclpy.init(args=args)
+    try:
+        node = factory()
+    except NodeConfigurationError as error:
+        print(f"{name}: error: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        (spin or rclpy.spin)(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -18,11 +18,9 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension  # noqa: E402
@@ -62,36 +60,29 @@ class PlannerNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
-        self._states: dict[int, np.ndarray] = {}
-        self._targets: dict[int, Path] = {}
-        self._obstacles: dict[int, MarkerArray] = {}
+        self._inputs = graph.StampedInputs(("state", "targets", "obstacles"))
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
 
     def on_joint_state(self, message: JointState) -> None:
-        self._states[messages.time_nanoseconds(message.header.stamp)] = np.array(message.position, dtype=float)
+        self._inputs.put("state", messages.time_nanoseconds(message.header.stamp), np.array(message.position, dtype=float))
         self._try_plan()
 
     def on_targets(self, message: Path) -> None:
-        self._targets[messages.time_nanoseconds(message.header.stamp)] = message
+        self._inputs.put("targets", messages.time_nanoseconds(message.header.stamp), message)
         self._try_plan()
 
     def on_obstacles(self, message: MarkerArray) -> None:
         stamp_ns = messages.time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
-        self._obstacles[stamp_ns] = message
+        self._inputs.put("obstacles", stamp_ns, message)
         self._try_plan()
 
     def _try_plan(self) -> None:
-        ready = set(self._states) & set(self._targets) & set(self._obstacles)
-        if not ready:
+        complete = self._inputs.pop_complete()
+        if complete is None:
             return
-        stamp_ns = max(ready)
-        q = self._states[stamp_ns]
-        targets, obstacles = self._targets[stamp_ns], self._obstacles[stamp_ns]
-        # Older stamps can never be answered any more (the simulator moved on): forget them.
-        for store in (self._states, self._targets, self._obstacles):
-            for key in [key for key in store if key <= stamp_ns]:
-                del store[key]
+        stamp_ns, inputs = complete
+        q, targets, obstacles = inputs["state"], inputs["targets"], inputs["obstacles"]
         if stamp_ns == self._last_stamp_ns:
             for publisher, message in self._cached:
                 publisher.publish(message)
@@ -156,21 +147,7 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = PlannerNode()
-    except graph.NodeConfigurationError as error:
-        print(f"planner: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return graph.run_node("planner", PlannerNode, args)
 
 
 if __name__ == "__main__":

@@ -34,7 +34,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # n
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.clock import Clock as RosClock, ClockType  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -256,27 +255,17 @@ class SimulatorNode(Node):
         self.get_logger().info(f"episode finished: {self.step_index} steps")
 
 
+def spin_until_finished(node: SimulatorNode) -> None:
+    """Spin until the episode ends, then a little longer so the last messages reach the recorder."""
+    while rclpy.ok() and not node.finished:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    deadline = time.perf_counter() + 0.5
+    while rclpy.ok() and time.perf_counter() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = SimulatorNode()
-    except graph.NodeConfigurationError as error:
-        print(f"simulator: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        # Give the latched summary and the last messages time to reach the recorder.
-        deadline = time.perf_counter() + 0.5
-        while rclpy.ok() and time.perf_counter() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return graph.run_node("simulator", SimulatorNode, args, spin_until_finished)
 
 
 if __name__ == "__main__":
