@@ -25,6 +25,7 @@ import yaml
 
 from avoidman_ros.core.camera import CameraWindow
 from avoidman_ros.core.configuration import ConfigurationError, Section, load_yaml_mapping
+from avoidman_ros.core.controllers import CONTROLLER_MODES, WEIGHT_SUM_TOLERANCE
 from avoidman_ros.core.geometry import primitive_from_dict
 from avoidman_ros.core.ik import RedundancyParametrization, make_redundancy_parametrization
 from avoidman_ros.core.obstacles import parse_primitives
@@ -34,19 +35,9 @@ from avoidman_ros.core.robots import ROBOT_SPECS, list_robot_names, load_robot
 from avoidman_ros.core.trajectory import ArcSegment, DwellSegment, HandTrajectory, LineSegment
 from avoidman_ros.core.world import TimedObstacle, World
 
-#: Redundancy-resolution modes (ALGORITHMS §5), the keys accepted under ``modes``.
-MODE_NAMES: tuple[str, ...] = (
-    "local",
-    "potential",
-    "single_preview",
-    "multi_preview",
-    "predictive1",
-    "predictive2",
-    "path_planning",
-)
-
-#: Tolerance on Σ k_i = 1 (000 eq.25).
-WEIGHT_SUM_TOLERANCE = 1e-9
+#: Redundancy-resolution modes (ALGORITHMS §5), the keys accepted under ``modes``: exactly the
+#: controllers' modes.
+MODE_NAMES: tuple[str, ...] = CONTROLLER_MODES
 
 #: The initial configuration must put the hand on the start target within this (m, and unit
 #: approach-vector difference for the PA10); IK solutions are exact to rounding.
