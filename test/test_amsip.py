@@ -95,3 +95,22 @@ def test_amsi_is_continuous_through_rank_deficient_configurations(planar4_long):
     assert result.ranks[:, 1].tolist() == [2, 1, 2]  # actual rank of 1M_2 drops exactly at q2 = 0
     assert np.ptp(result.amsi) < 1e-5
     assert result.volumes[1, 1] < 1e-12
+
+
+def test_compute_amsip_equals_the_full_batch_bitwise(pa10, planar4_long):
+    """The GA's culled evaluation gives the very same numbers, contact caps included."""
+    from avoidman_ros.core.geometry import Cylinder, HalfSpace
+
+    scenes = {
+        "pa10": (pa10, (Box(np.array([0.4, 0.2, 0.6]), np.array([0.08, 0.1, 0.05])),
+                        Cylinder(np.array([0.0, 0.4, 0.5]), 0.06, 0.2), Sphere(np.array([0.2, -0.35, 0.8]), 0.08),
+                        HalfSpace(np.array([0.0, 0.0, 1.0]), -0.1))),
+        "planar": (planar4_long, (Box(np.array([0.5, 1.8, 0.0]), np.array([0.4, 0.3, 0.5])),)),
+    }
+    for robot, obstacles in scenes.values():
+        evaluator = evaluator_for(robot, obstacles, gain=1e-3, influence=0.15)
+        configurations = random_configurations(robot, 400, seed=31)
+        full = evaluator.compute_batch(configurations)
+        assert 0 < np.count_nonzero(full.contact) < len(configurations)  # contacts and free rows both tested
+        assert np.count_nonzero(full.potential) > 0
+        np.testing.assert_array_equal(evaluator.compute_amsip(configurations), full.amsip)

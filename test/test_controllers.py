@@ -238,14 +238,6 @@ def test_task_kinematics_matches_robot_reference(robot_name, planar4, pa10):
         state = kinematics.compute_task_state(q, target)
         np.testing.assert_allclose(state.jacobian, robot.compute_task_jacobian(q), atol=1e-12)
         np.testing.assert_allclose(state.error, robot.compute_task_error(q, target), atol=1e-12)
-        chain = kinematics.compute_chain_state()
-        reference = robot.compute_chain_state(q[None])
-        np.testing.assert_allclose(chain.link_points_m, reference.link_points_m, atol=1e-12)
-        np.testing.assert_allclose(chain.joint_axes, reference.joint_axes, atol=1e-12)
-        np.testing.assert_allclose(
-            kinematics.compute_link_point_jacobians(), robot.kinematics.compute_link_point_jacobians(reference),
-            atol=1e-12,
-        )
 
 
 def test_speed_scaling_preserves_direction():

@@ -523,6 +523,20 @@ def test_grazing_and_nearly_parallel_capsule_segments():
 # ------------------------------------------------------------------------------------
 
 
+def _assert_same_subgradient(primitive, points, gradient, reference, signed_distance):
+    """Equal gradients outside; inside, where two faces can tie at the minimiser (rounding picks
+    either), any face normal is a valid subgradient: sd grows at rate 1 along it."""
+    outside = signed_distance > 1e-9
+    np.testing.assert_allclose(gradient[outside], reference[outside], atol=TIGHT)
+    np.testing.assert_allclose(np.linalg.norm(gradient, axis=-1), 1.0, atol=1e-12)
+    inside = ~outside
+    if inside.any():
+        step = 1e-7
+        moved = primitive.compute_signed_distance(points[inside] + step * gradient[inside])
+        here = primitive.compute_signed_distance(points[inside])
+        np.testing.assert_allclose((moved - here) / step, 1.0, atol=1e-5)
+
+
 def test_obstacle_set_matches_individual_primitives():
     rng = np.random.default_rng(11)
     primitives = tuple(random_primitive(kind, rng) for kind in KINDS * 2)
@@ -538,7 +552,8 @@ def test_obstacle_set_matches_individual_primitives():
         np.testing.assert_allclose(result.signed_distance_m[..., k], single.signed_distance_m, atol=TIGHT)
         np.testing.assert_allclose(result.segment_fraction[..., k], single.segment_fraction, atol=TIGHT)
         np.testing.assert_allclose(result.segment_point_m[..., k, :], single.segment_point_m, atol=TIGHT)
-        np.testing.assert_allclose(result.gradient[..., k, :], single.gradient, atol=TIGHT)
+        _assert_same_subgradient(primitive, result.segment_point_m[..., k, :], result.gradient[..., k, :],
+                                 single.gradient, result.signed_distance_m[..., k])
         sd, gradient = primitive.compute_signed_distance_and_gradient(starts)
         np.testing.assert_allclose(sd_points[..., k], sd, atol=TIGHT)
         np.testing.assert_allclose(grad_points[..., k, :], gradient, atol=TIGHT)

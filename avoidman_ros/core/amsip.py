@@ -83,8 +83,24 @@ class AmsipEvaluator:
         self.link_weights: np.ndarray = weights
         self.nominal_ranks: np.ndarray = _generic_ranks(robot)
 
-    def compute_batch(self, configurations: np.ndarray) -> AmsipBatch:
-        """AMSIP of a batch of configurations (B, n)."""
+    def compute_amsip(self, configurations: np.ndarray) -> np.ndarray:
+        """AMSIP only, (B,): equal to ``compute_batch(configurations).amsip``, computed faster.
+
+        Pairs (link, box or cylinder) provably beyond the potential's influence distance are not
+        resolved exactly (:meth:`ObstaclePotential.compute_near_clearances`): their potential is 0
+        and they cannot be in contact, so the AMSIP is the same number. This is the GA's
+        evaluation, which needs nothing else.
+        """
+        return self.compute_batch(configurations, exact_clearances=False).amsip
+
+    def compute_batch(self, configurations: np.ndarray, exact_clearances: bool = True) -> AmsipBatch:
+        """AMSIP of a batch of configurations (B, n), with its parts.
+
+        Args:
+            configurations: Joint angles in rad, (B, n).
+            exact_clearances: False: clearances beyond the influence distance are +inf
+                (see :meth:`compute_amsip`); the AMSIP and contact flags are unchanged.
+        """
         q = np.atleast_2d(np.asarray(configurations, dtype=float))
         state = self.robot.compute_chain_state(q)
         point_jacobians = self.robot.kinematics.compute_link_point_jacobians(state)
@@ -95,7 +111,10 @@ class AmsipEvaluator:
             self.nominal_ranks,
         )
         amsi = compute_amsi(volumes, self.link_weights)
-        clearances = self.obstacle_potential.compute_clearances(state)
+        if exact_clearances:
+            clearances = self.obstacle_potential.compute_clearances(state)
+        else:
+            clearances = self.obstacle_potential.compute_near_clearances(state)
         potential = self.obstacle_potential.compute_potential(clearances)
         if self.joint_limit_barrier is not None:
             potential = potential + self.joint_limit_barrier.compute_value(q)

@@ -14,11 +14,12 @@ configuration and a whole GA population.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from avoidman_ros.core.compiled import kernel
 
 #: Singular values at or below this (relative to 1, i.e. in m per unit of l) count as zero.
 DEFAULT_RANK_TOLERANCE = 1e-9
@@ -155,72 +156,6 @@ def compute_ellipsoid_volumes(
     return ranks, volumes
 
 
-def _sum_squared_minors(matrices: np.ndarray, order: int) -> np.ndarray:
-    r"""Σ of the squared ``order`` × ``order`` minors of stacked matrices (..., w, k) -> (...).
-
-    By Cauchy–Binet this is the elementary symmetric polynomial :math:`e_r(\sigma_1^2, ...)` of
-    the squared singular values, i.e. :math:`\|\Lambda^r A\|_F^2`. A sum of squares: no
-    cancellation, so it stays accurate (to rounding of the minors) down to rank deficiency.
-    """
-    rows, columns = matrices.shape[-2:]
-    if order == 1:
-        return np.einsum("...ij,...ij->...", matrices, matrices)
-    if order == 2 and columns == 2:
-        first, second = matrices[..., 0], matrices[..., 1]  # the two columns, (..., w)
-        if rows == 2:
-            minor = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
-            return minor * minor
-        if rows == 3:
-            x = first[..., 1] * second[..., 2] - first[..., 2] * second[..., 1]
-            y = first[..., 2] * second[..., 0] - first[..., 0] * second[..., 2]
-            z = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
-            return x * x + y * y + z * z
-    if order == 2:
-        row_a, row_b = np.triu_indices(rows, k=1)
-        col_a, col_b = np.triu_indices(columns, k=1)
-        first, second = matrices[..., row_a, :], matrices[..., row_b, :]
-        minors = first[..., col_a] * second[..., col_b] - first[..., col_b] * second[..., col_a]
-        return np.einsum("...ij,...ij->...", minors, minors)
-    if order == 3 and rows == 3:
-        triples = np.array(list(itertools.combinations(range(columns), 3)), dtype=int).reshape(-1, 3)
-        x, y, z = (matrices[..., :, triples[:, j]] for j in range(3))  # (..., 3, T) columns
-        cross = np.stack(
-            (
-                y[..., 1, :] * z[..., 2, :] - y[..., 2, :] * z[..., 1, :],
-                y[..., 2, :] * z[..., 0, :] - y[..., 0, :] * z[..., 2, :],
-                y[..., 0, :] * z[..., 1, :] - y[..., 1, :] * z[..., 0, :],
-            ),
-            axis=-2,
-        )
-        minors = np.einsum("...it,...it->...t", x, cross)
-        return np.einsum("...t,...t->...", minors, minors)
-    singular_values = np.linalg.svd(matrices, compute_uv=False)
-    products = np.array([np.prod(c, axis=0) for c in itertools.combinations(np.moveaxis(singular_values, -1, 0), order)])
-    return np.sum(products * products, axis=0)
-
-
-def _count_singular_values_above(matrices: np.ndarray, tolerance: float) -> np.ndarray:
-    r"""Number of singular values > tolerance of stacked matrices (..., w, k) -> (...).
-
-    For at most two singular values (w ≤ 2 or k ≤ 2) they follow in closed form from
-    :math:`s = \sigma_1^2 + \sigma_2^2` (Frobenius) and :math:`p = \sigma_1\sigma_2` (the 2 × 2
-    minors, :func:`_sum_squared_minors`): :math:`\sigma_1 = \sqrt{(s + \sqrt{s^2 - 4p^2})/2}`,
-    which has no cancellation, and :math:`\sigma_2 = p/\sigma_1`, as accurate as p. Otherwise
-    an SVD.
-    """
-    rows, columns = matrices.shape[-2:]
-    pair_count = min(rows, columns)
-    if pair_count > 2:
-        return np.count_nonzero(np.linalg.svd(matrices, compute_uv=False) > tolerance, axis=-1)
-    total = _sum_squared_minors(matrices, 1)
-    if pair_count == 1:
-        return (np.sqrt(total) > tolerance).astype(int)
-    product = np.sqrt(_sum_squared_minors(matrices, 2))
-    largest = np.sqrt(0.5 * (total + np.sqrt(np.maximum(total * total - 4.0 * product * product, 0.0))))
-    smallest = product / np.where(largest > 0.0, largest, 1.0)
-    return (largest > tolerance).astype(int) + (smallest > tolerance)
-
-
 #: A task Jacobian whose |det R| (QR of J^T) is at most this times ‖J‖_F^m may be rank deficient
 #: by the pseudo-inverse's relative tolerance; such rows take the SVD path
 #: (:func:`compute_batch_avoidance_volumes`).
@@ -244,7 +179,7 @@ def compute_batch_avoidance_volumes(
     volume :math:`c_r \prod_{j \le r} \sigma_j` is :math:`c_r \sqrt{e_r(\sigma^2)}`, the sum of the
     squared r × r minors of A_i (Cauchy–Binet), exact whenever the actual rank is at most r, which
     is what the nominal (generic, i.e. largest) rank guarantees; ranks come from the closed-form
-    singular values of :func:`_count_singular_values_above`. The Yoshikawa manipulability is
+    closed-form singular values of A_i (at most two of them). The Yoshikawa manipulability is
     :math:`|\det R| = \sqrt{\det(J_n J_n^T)}`.
 
     Rows that could be rank deficient in the pseudo-inverse's sense (|det R| tiny against
@@ -260,31 +195,151 @@ def compute_batch_avoidance_volumes(
         ``(ranks (B, L), volumes (B, L), manipulability (B,))``.
     """
     batch, task_rows, joints = task_jacobians.shape
-    nominal = np.asarray(nominal_ranks, dtype=int)
+    nominal = np.ascontiguousarray(nominal_ranks, dtype=np.int64)
     null_dimension = joints - task_rows
     if null_dimension <= 0:
         # No redundancy: N = 0 for a full-rank task, so the reference path is as cheap.
         return _reference_avoidance_volumes(tip_jacobians, task_jacobians, nominal, rank_tolerance)
-    orthogonal, triangular = np.linalg.qr(np.swapaxes(task_jacobians, -1, -2), mode="complete")
-    diagonal = np.abs(np.diagonal(triangular, axis1=-2, axis2=-1))  # (B, m)
-    manipulability = np.prod(diagonal, axis=-1)
-    scale = np.sqrt(np.einsum("bij,bij->b", task_jacobians, task_jacobians))
-    suspicious = manipulability <= _QR_SUSPICION_RATIO * scale**task_rows
-    basis = orthogonal[:, :, task_rows:]  # (B, n, k)
-    reduced = tip_jacobians @ basis[:, None]  # A_i = J_i Z, (B, L, w, k)
-    ranks = _count_singular_values_above(reduced, rank_tolerance)
-    volumes = np.zeros(ranks.shape)
-    for order in np.unique(nominal):
-        if order == 0:
-            continue
-        links = np.flatnonzero(nominal == order)
-        volumes[:, links] = unit_ball_volume(int(order)) * np.sqrt(_sum_squared_minors(reduced[:, links], int(order)))
-    fallback = np.flatnonzero(suspicious | np.any(ranks > nominal, axis=-1))
-    if fallback.size:
-        ranks[fallback], volumes[fallback], manipulability[fallback] = _reference_avoidance_volumes(
-            tip_jacobians[fallback], task_jacobians[fallback], nominal, rank_tolerance
+    links = tip_jacobians.shape[1]
+    ranks = np.empty((batch, links), dtype=np.int64)
+    volumes = np.empty((batch, links))
+    manipulability = np.empty(batch)
+    fallback = np.empty(batch, dtype=np.bool_)
+    _compute_volumes(
+        np.ascontiguousarray(tip_jacobians, dtype=float), np.ascontiguousarray(task_jacobians, dtype=float), nominal,
+        _BALL_VOLUMES, float(rank_tolerance), _QR_SUSPICION_RATIO, ranks, volumes, manipulability, fallback,
+    )
+    rows = np.flatnonzero(fallback)
+    if rows.size:
+        ranks[rows], volumes[rows], manipulability[rows] = _reference_avoidance_volumes(
+            tip_jacobians[rows], task_jacobians[rows], nominal, rank_tolerance
         )
     return ranks, volumes, manipulability
+
+
+#: c_r for r = 0..3 (the orders the compiled kernel evaluates).
+_BALL_VOLUMES = np.array([0.0] + [unit_ball_volume(r) for r in (1, 2, 3)])
+
+
+@kernel
+def _compute_volumes(tip_jacobians, task_jacobians, nominal, ball_volumes, rank_tolerance, suspicion_ratio,
+                     ranks, volumes, manipulability, fallback):
+    """The method of :func:`compute_batch_avoidance_volumes`, one configuration at a time, compiled.
+
+    ``fallback[b]`` is set where the reference SVD path must decide: |det R| suspiciously small,
+    an actual rank above the nominal one, more than two singular values (min(w, k) > 2) or a
+    nominal rank above 3.
+    """
+    batch, links, width, joints = tip_jacobians.shape
+    task_rows = task_jacobians.shape[1]
+    null_dimension = joints - task_rows
+    triangular = np.empty((joints, task_rows))
+    reflectors = np.zeros((task_rows, joints))
+    basis = np.empty((joints, null_dimension))
+    reduced = np.empty((width, null_dimension))
+    for b in range(batch):
+        fallback[b] = False
+        # Householder QR of J^T (n × m): R's diagonal gives |det R| = sqrt(det(J J^T)); the
+        # product of the reflectors applied to e_m..e_{n-1} is an orthonormal basis Z of null(J).
+        scale_sq = 0.0
+        for i in range(joints):
+            for j in range(task_rows):
+                triangular[i, j] = task_jacobians[b, j, i]
+                scale_sq += task_jacobians[b, j, i] * task_jacobians[b, j, i]
+        determinant = 1.0
+        for j in range(task_rows):
+            norm_sq = 0.0
+            for i in range(j, joints):
+                norm_sq += triangular[i, j] * triangular[i, j]
+            norm = math.sqrt(norm_sq)
+            for i in range(joints):
+                reflectors[j, i] = 0.0
+            if norm == 0.0:
+                determinant = 0.0
+                continue
+            alpha = -norm if triangular[j, j] >= 0.0 else norm
+            for i in range(j, joints):
+                reflectors[j, i] = triangular[i, j]
+            reflectors[j, j] -= alpha
+            v_norm_sq = 0.0
+            for i in range(j, joints):
+                v_norm_sq += reflectors[j, i] * reflectors[j, i]
+            if v_norm_sq > 0.0:
+                inverse = 1.0 / math.sqrt(v_norm_sq)
+                for i in range(j, joints):
+                    reflectors[j, i] *= inverse
+                for c in range(j, task_rows):
+                    dot = 0.0
+                    for i in range(j, joints):
+                        dot += reflectors[j, i] * triangular[i, c]
+                    for i in range(j, joints):
+                        triangular[i, c] -= 2.0 * dot * reflectors[j, i]
+            determinant *= abs(triangular[j, j])
+        manipulability[b] = determinant
+        if determinant <= suspicion_ratio * math.sqrt(scale_sq) ** task_rows:
+            fallback[b] = True
+            continue
+        for c in range(null_dimension):
+            for i in range(joints):
+                basis[i, c] = 1.0 if i == task_rows + c else 0.0
+            for j in range(task_rows - 1, -1, -1):
+                dot = 0.0
+                for i in range(j, joints):
+                    dot += reflectors[j, i] * basis[i, c]
+                for i in range(j, joints):
+                    basis[i, c] -= 2.0 * dot * reflectors[j, i]
+        pair_count = min(width, null_dimension)
+        for link in range(links):
+            # A_i = J_i Z (w × k) has the singular values of ¹M_i = J_i N.
+            total = 0.0
+            for r in range(width):
+                for c in range(null_dimension):
+                    value = 0.0
+                    for i in range(joints):
+                        value += tip_jacobians[b, link, r, i] * basis[i, c]
+                    reduced[r, c] = value
+                    total += value * value
+            minors_2 = 0.0  # Σ of squared 2 × 2 minors = e_2(σ²) (Cauchy–Binet)
+            for r0 in range(width):
+                for r1 in range(r0 + 1, width):
+                    for c0 in range(null_dimension):
+                        for c1 in range(c0 + 1, null_dimension):
+                            minor = reduced[r0, c0] * reduced[r1, c1] - reduced[r0, c1] * reduced[r1, c0]
+                            minors_2 += minor * minor
+            if pair_count == 1:
+                rank = 1 if math.sqrt(total) > rank_tolerance else 0
+            elif pair_count == 2:
+                # σ1 = sqrt((s + sqrt(s² − 4p²))/2) with s = σ1² + σ2², p = σ1σ2: no cancellation.
+                product = math.sqrt(minors_2)
+                largest = math.sqrt(0.5 * (total + math.sqrt(max(total * total - 4.0 * product * product, 0.0))))
+                smallest = product / (largest if largest > 0.0 else 1.0)
+                rank = (1 if largest > rank_tolerance else 0) + (1 if smallest > rank_tolerance else 0)
+            else:
+                fallback[b] = True
+                break
+            ranks[b, link] = rank
+            order = nominal[link]
+            if rank > order or order > 3:
+                fallback[b] = True
+                break
+            if order == 0:
+                volumes[b, link] = 0.0
+            elif order == 1:
+                volumes[b, link] = ball_volumes[1] * math.sqrt(total)
+            elif order == 2:
+                volumes[b, link] = ball_volumes[2] * math.sqrt(minors_2)
+            else:
+                minors_3 = 0.0  # 3 × 3 minors: width is 3, columns taken three at a time
+                for c0 in range(null_dimension):
+                    for c1 in range(c0 + 1, null_dimension):
+                        for c2 in range(c1 + 1, null_dimension):
+                            minor = (
+                                reduced[0, c0] * (reduced[1, c1] * reduced[2, c2] - reduced[2, c1] * reduced[1, c2])
+                                - reduced[0, c1] * (reduced[1, c0] * reduced[2, c2] - reduced[2, c0] * reduced[1, c2])
+                                + reduced[0, c2] * (reduced[1, c0] * reduced[2, c1] - reduced[2, c0] * reduced[1, c1])
+                            )
+                            minors_3 += minor * minor
+                volumes[b, link] = ball_volumes[3] * math.sqrt(minors_3)
 
 
 def _reference_avoidance_volumes(

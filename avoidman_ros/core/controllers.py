@@ -64,7 +64,6 @@ import numpy as np
 import pinocchio as pin
 
 from avoidman_ros.core.geometry import Primitive
-from avoidman_ros.core.kinematics import ChainState
 from avoidman_ros.core.potential import FirasPotential, JointLimitBarrier, ObstaclePotential
 from avoidman_ros.core.predictor import ConfigurationPredictor
 from avoidman_ros.core.robot import HandTarget, Robot, TaskKind
@@ -370,30 +369,6 @@ class TaskKinematics:
         error[4] = projected[0]
         return TaskState(jacobian, error)
 
-    def compute_chain_state(self) -> ChainState:
-        """Chain state (B = 1) of the last configuration, from :attr:`data`."""
-        count = self.robot.nq
-        origins = np.empty((1, count, 3))
-        axes = np.empty((1, count, 3))
-        local_axes = self.robot.kinematics.axes
-        for k in range(count):
-            placement = self.data.oMi[k + 1]
-            origins[0, k] = placement.translation
-            axes[0, k] = placement.rotation @ local_axes[k]
-        hand = self.data.oMf[self._frame_id]
-        # Copies: the ChainState must not change with the next pinocchio pass.
-        return ChainState(origins, axes, np.array(hand.translation)[None, :], np.array(hand.rotation)[None, :, :])
-
-    def compute_link_point_jacobians(self) -> np.ndarray:
-        """Positional Jacobians of P[0..n] (B = 1) of the last configuration, (1, n+1, 3, n)."""
-        count = self.robot.nq
-        jacobians = np.empty((1, count + 1, 3, count))
-        model, data = self._model, self.data
-        for k in range(count):
-            jacobians[0, k] = pin.getJointJacobian(model, data, k + 1, _LOCAL_WORLD_ALIGNED)[:3]
-        jacobians[0, count] = pin.getFrameJacobian(model, data, self._frame_id, _LOCAL_WORLD_ALIGNED)[:3]
-        return jacobians
-
 
 class DampedLeastSquares:
     """SVD of J_n giving the variable-damping DLS inverse and the exact null-space projection.
@@ -606,9 +581,10 @@ class PotentialController(RedundancyController):
         if obstacles:
             potential = self._potential_for(tuple(obstacles))
             # Exact closest points only for pairs within ρ₀ (the others add nothing to ∂U/∂q).
-            clearances = potential.compute_near_clearances(self.task_kinematics.compute_chain_state())
+            state = self.robot.compute_chain_state(np.asarray(controller_input.q, dtype=float)[None, :])
+            clearances = potential.compute_near_clearances(state)
             if np.any(clearances.clearance_m <= self.firas.influence_distance_m):  # else ∂U/∂q = 0
-                jacobians = self.task_kinematics.compute_link_point_jacobians()
+                jacobians = self.robot.kinematics.compute_link_point_jacobians(state)
                 gradient += potential.compute_potential_gradient(clearances, jacobians)[0]
         if self.joint_limit_barrier is not None:
             _, barrier_gradient = self.joint_limit_barrier.compute_value_and_gradient(

@@ -25,6 +25,8 @@ from typing import Any, ClassVar, Iterator, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from avoidman_ros.core import segment_kernels
+
 FloatArray = NDArray[np.float64]
 
 #: Bisection steps on ``[0, 1]`` for cylinder segment queries. They only have to
@@ -1198,6 +1200,35 @@ def compute_segment_distance(
     return primitive.compute_segment_distance(seg_start, seg_end)
 
 
+def _pack_primitives(primitives: Sequence[Primitive]) -> tuple[NDArray[np.int64], FloatArray]:
+    """Type codes and parameter rows of :mod:`~avoidman_ros.core.segment_kernels` (layout there)."""
+    kinds = np.empty(len(primitives), dtype=np.int64)
+    rows = np.zeros((len(primitives), segment_kernels.ROW_LENGTH))
+    for index, primitive in enumerate(primitives):
+        row = rows[index]
+        if isinstance(primitive, Sphere):
+            kinds[index] = segment_kernels.SPHERE
+            row[0:3], row[3] = primitive.center_m, primitive.radius_m
+        elif isinstance(primitive, Box):
+            kinds[index] = segment_kernels.BOX
+            row[0:3], row[3:12], row[12:15] = primitive.center_m, primitive.rotation.ravel(), primitive.half_extents_m
+        elif isinstance(primitive, Cylinder):
+            kinds[index] = segment_kernels.CYLINDER
+            row[0:3], row[3:12] = primitive.center_m, primitive.rotation.ravel()
+            row[12], row[13] = primitive.radius_m, primitive.half_length_m
+        elif isinstance(primitive, Capsule):
+            kinds[index] = segment_kernels.CAPSULE
+            row[0:3], row[3:6], row[6] = primitive.start_m, primitive.end_m, primitive.radius_m
+        elif isinstance(primitive, HalfSpace):
+            kinds[index] = segment_kernels.HALF_SPACE
+            row[0:3], row[3] = primitive.normal, primitive.offset_m
+        else:
+            raise ValueError(f"no compiled kernel for primitive type {type(primitive).__name__}")
+    rows.setflags(write=False)
+    kinds.setflags(write=False)
+    return kinds, rows
+
+
 @dataclass(frozen=True, eq=False)
 class ObstacleSet:
     """A fixed collection of primitives queried together.
@@ -1210,9 +1241,8 @@ class ObstacleSet:
     """
 
     primitives: tuple[Primitive, ...]
-    _groups: tuple[tuple[type[Primitive], NDArray[np.intp], dict[str, FloatArray]], ...] = field(
-        init=False, repr=False
-    )
+    _packed_kinds: NDArray[np.int64] = field(init=False, repr=False)
+    _packed_rows: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         primitives = tuple(self.primitives)
@@ -1223,14 +1253,29 @@ class ObstacleSet:
                     f"got {type(primitive).__name__}"
                 )
         object.__setattr__(self, "primitives", primitives)
-        groups = []
-        for cls in PRIMITIVE_TYPES.values():
-            members = [i for i, p in enumerate(primitives) if type(p) is cls]
-            if members:
-                params = [primitives[i]._kernel_parameters() for i in members]
-                stacked = {key: _frozen(np.stack([p[key] for p in params])) for key in params[0]}
-                groups.append((cls, np.array(members, dtype=np.intp), stacked))
-        object.__setattr__(self, "_groups", tuple(groups))
+        kinds, rows = _pack_primitives(primitives)
+        object.__setattr__(self, "_packed_kinds", kinds)
+        object.__setattr__(self, "_packed_rows", rows)
+
+    @property
+    def _groups(self) -> tuple[tuple[type[Primitive], NDArray[np.intp], dict[str, FloatArray]], ...]:
+        """Stacked numpy-kernel parameters per primitive type (point queries, the reference path).
+
+        Built on first use: the controllers rebuild their set whenever the camera reports new
+        obstacle objects, and segment queries (the compiled kernel) never need it.
+        """
+        groups = self.__dict__.get("_groups_cache")
+        if groups is None:
+            built = []
+            for cls in PRIMITIVE_TYPES.values():
+                members = [i for i, p in enumerate(self.primitives) if type(p) is cls]
+                if members:
+                    params = [self.primitives[i]._kernel_parameters() for i in members]
+                    stacked = {key: _frozen(np.stack([p[key] for p in params])) for key in params[0]}
+                    built.append((cls, np.array(members, dtype=np.intp), stacked))
+            groups = tuple(built)
+            object.__setattr__(self, "_groups_cache", groups)  # frozen dataclass: cache by hand
+        return groups
 
     def __len__(self) -> int:
         return len(self.primitives)
@@ -1270,18 +1315,44 @@ class ObstacleSet:
         return self.compute_signed_distance_and_gradient(points)[0]
 
     def compute_segment_distances(
-        self, seg_start: ArrayLike, seg_end: ArrayLike
+        self, seg_start: ArrayLike, seg_end: ArrayLike, cutoff_m: float = math.inf
     ) -> SegmentDistance:
         """Closest approach of every segment to every primitive.
 
         Args:
             seg_start: Segment starts in m, shape ``(..., 3)``.
             seg_end: Segment ends in m, shape ``(..., 3)``.
+            cutoff_m: Pairs with a box or cylinder provably farther than this (slab bound,
+                :func:`~avoidman_ros.core.segment_kernels.compute_segment_distances`) get
+                distance +inf and gradient 0 instead of their exact closest point.
 
         Returns:
             ``SegmentDistance`` with a trailing primitive axis: distances and fractions
             ``(..., K)``, points and gradients ``(..., K, 3)``.
         """
+        start, direction = _as_segment(seg_start, seg_end)
+        batch = start.shape[:-1]
+        count = int(np.prod(batch))
+        primitive_count = len(self)
+        sd = np.empty((count, primitive_count))
+        fraction = np.empty((count, primitive_count))
+        point = np.empty((count, primitive_count, 3))
+        gradient = np.empty((count, primitive_count, 3))
+        # One compiled call for every (segment, primitive) pair: the per-type numpy kernels
+        # (``_segment_kernel``, the reference the tests compare against) cost ~60 array
+        # operations per type and call, which dominates at GA batch sizes.
+        segment_kernels.compute_segment_distances(
+            np.ascontiguousarray(start.reshape(count, 3)), np.ascontiguousarray(direction.reshape(count, 3)),
+            self._packed_kinds, self._packed_rows, sd, fraction, point, gradient, float(cutoff_m),
+        )
+        shape = batch + (primitive_count,)
+        return SegmentDistance(sd.reshape(shape), fraction.reshape(shape), point.reshape(shape + (3,)),
+                               gradient.reshape(shape + (3,)))
+
+    def compute_segment_distances_reference(
+        self, seg_start: ArrayLike, seg_end: ArrayLike
+    ) -> SegmentDistance:
+        """:meth:`compute_segment_distances` through the numpy kernels of each type (the reference)."""
         start, direction = _as_segment(seg_start, seg_end)
         start, direction = start[..., None, :], direction[..., None, :]
         batch = start.shape[:-2] + (len(self),)

@@ -10,10 +10,13 @@ products. Tests check it against pinocchio to 1e-9 (test_robot, test_vectorised)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+
+from avoidman_ros.core.compiled import kernel
 
 _AXIS_BY_SHORTNAME = {
     "JointModelRX": (1.0, 0.0, 0.0),
@@ -120,8 +123,6 @@ class SerialChainKinematics:
         hand[:3, :3] = self.hand_rotation_in_last
         hand[:3, 3] = self.hand_translation_in_last_m
         self._hand = hand
-        self._axes_column = self.axes[:, :, None].copy()  # (n, 3, 1)
-        self._preceding = (np.arange(count)[None, :] < np.arange(count + 1)[:, None]).astype(float)  # (n+1, n)
 
     def set_hand_translation(self, translation_m: np.ndarray) -> None:
         """Move the hand frame (tool length change) in the last joint frame."""
@@ -143,18 +144,15 @@ class SerialChainKinematics:
         Returns:
             The chain state of every configuration.
         """
-        q = np.atleast_2d(np.asarray(configurations, dtype=float))
-        cos_q = np.cos(q)[:, :, None, None]
-        sin_q = np.sin(q)[:, :, None, None]
-        local = self._constant + cos_q * self._cosine + sin_q * self._sine  # (B, n, 4, 4)
-        chain = np.empty_like(local)
-        chain[:, 0] = local[:, 0]
-        for k in range(1, self.joint_count):
-            np.matmul(chain[:, k - 1], local[:, k], out=chain[:, k])
-        hand = chain[:, -1] @ self._hand
-        origins = chain[:, :, :3, 3].copy()
-        world_axes = (chain[:, :, :3, :3] @ self._axes_column)[..., 0]
-        return ChainState(origins, world_axes, hand[:, :3, 3].copy(), hand[:, :3, :3].copy())
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(configurations, dtype=float)))
+        batch = q.shape[0]
+        origins = np.empty((batch, self.joint_count, 3))
+        world_axes = np.empty((batch, self.joint_count, 3))
+        hand_position = np.empty((batch, 3))
+        hand_rotation = np.empty((batch, 3, 3))
+        _compute_chain(q, self._constant, self._cosine, self._sine, self._hand, self.axes,
+                       origins, world_axes, hand_position, hand_rotation)
+        return ChainState(origins, world_axes, hand_position, hand_rotation)
 
     def compute_link_point_jacobians(self, state: ChainState) -> np.ndarray:
         """Positional Jacobians of every link point ``P[0..n]``.
@@ -168,20 +166,70 @@ class SerialChainKinematics:
         Returns:
             Jacobians in world axes, shape (B, n+1, 3, n).
         """
-        points = state.link_points_m  # (B, n+1, 3)
-        origins = state.joint_origins_m  # (B, n, 3)
-        axes = state.joint_axes
-        batch = points.shape[0]
-        # Components of a_j × (P_i − o_j) as (B, n+1, n) arrays, masked to the preceding joints.
-        lever = [points[:, :, None, c] - origins[:, None, :, c] for c in range(3)]
-        ax, ay, az = (axes[:, None, :, c] * self._preceding for c in range(3))
-        jacobians = np.empty((batch, self.joint_count + 1, 3, self.joint_count))
-        np.subtract(ay * lever[2], az * lever[1], out=jacobians[:, :, 0, :])
-        np.subtract(az * lever[0], ax * lever[2], out=jacobians[:, :, 1, :])
-        np.subtract(ax * lever[1], ay * lever[0], out=jacobians[:, :, 2, :])
+        origins = np.ascontiguousarray(state.joint_origins_m)
+        jacobians = np.empty((origins.shape[0], self.joint_count + 1, 3, self.joint_count))
+        _compute_point_jacobians(origins, np.ascontiguousarray(state.joint_axes),
+                                 np.ascontiguousarray(state.hand_position_m), jacobians)
         return jacobians
 
     @staticmethod
     def compute_hand_angular_jacobian(state: ChainState) -> np.ndarray:
         """Angular Jacobian of the hand in world axes, shape (B, 3, n): the joint axes."""
         return np.swapaxes(state.joint_axes, 1, 2)
+
+
+@kernel
+def _compute_chain(q, constant, cosine, sine, hand, axes, origins, world_axes, hand_position, hand_rotation):
+    """Forward kinematics of a batch (:meth:`SerialChainKinematics.compute_state`), compiled.
+
+    ``T_k = T_{k-1} (A_k + cos q_k C_k + sin q_k S_k)``; the 4 × 4 products run over the 3 × 4
+    upper block only (the last row stays [0 0 0 1]).
+    """
+    joint_count = q.shape[1]
+    chain = np.empty((3, 4))
+    local = np.empty((3, 4))
+    product = np.empty((3, 4))
+    for b in range(q.shape[0]):
+        for k in range(joint_count):
+            c, s = math.cos(q[b, k]), math.sin(q[b, k])
+            for i in range(3):
+                for j in range(4):
+                    local[i, j] = constant[k, i, j] + c * cosine[k, i, j] + s * sine[k, i, j]
+            if k == 0:
+                chain[:, :] = local
+            else:
+                for i in range(3):
+                    for j in range(4):
+                        value = chain[i, 0] * local[0, j] + chain[i, 1] * local[1, j] + chain[i, 2] * local[2, j]
+                        product[i, j] = value + chain[i, 3] if j == 3 else value
+                chain[:, :] = product
+            for i in range(3):
+                origins[b, k, i] = chain[i, 3]
+                world_axes[b, k, i] = chain[i, 0] * axes[k, 0] + chain[i, 1] * axes[k, 1] + chain[i, 2] * axes[k, 2]
+        for i in range(3):
+            for j in range(3):
+                hand_rotation[b, i, j] = chain[i, 0] * hand[0, j] + chain[i, 1] * hand[1, j] + chain[i, 2] * hand[2, j]
+            hand_position[b, i] = chain[i, 0] * hand[0, 3] + chain[i, 1] * hand[1, 3] + chain[i, 2] * hand[2, 3] + chain[i, 3]
+
+
+@kernel
+def _compute_point_jacobians(origins, axes, hand_position, jacobians):
+    """Column j of link point i is a_j × (P_i − o_j) for j < i, else 0 (see the method's docstring)."""
+    batch, joint_count = origins.shape[0], origins.shape[1]
+    for b in range(batch):
+        for i in range(joint_count + 1):
+            if i < joint_count:
+                px, py, pz = origins[b, i, 0], origins[b, i, 1], origins[b, i, 2]
+            else:
+                px, py, pz = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
+            for j in range(joint_count):
+                if j < i:
+                    lx, ly, lz = px - origins[b, j, 0], py - origins[b, j, 1], pz - origins[b, j, 2]
+                    ax, ay, az = axes[b, j, 0], axes[b, j, 1], axes[b, j, 2]
+                    jacobians[b, i, 0, j] = ay * lz - az * ly
+                    jacobians[b, i, 1, j] = az * lx - ax * lz
+                    jacobians[b, i, 2, j] = ax * ly - ay * lx
+                else:
+                    jacobians[b, i, 0, j] = 0.0
+                    jacobians[b, i, 1, j] = 0.0
+                    jacobians[b, i, 2, j] = 0.0

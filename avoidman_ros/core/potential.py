@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoidman_ros.core.geometry import Box, Cylinder, ObstacleSet, Primitive
+from avoidman_ros.core.compiled import kernel
+from avoidman_ros.core.geometry import ObstacleSet, Primitive
 from avoidman_ros.core.kinematics import ChainState
 
 
@@ -122,20 +123,6 @@ def compute_link_clearances(
     return LinkClearances(result.signed_distance_m - link_radius_m, result.segment_fraction, result.gradient, link_tuple)
 
 
-def bounding_box(primitive: Primitive) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """An oriented box (centre, rotation, half extents) containing a box or a cylinder, else None.
-
-    Used for a cheap lower bound of the segment distance (:meth:`ObstaclePotential.compute_near_clearances`);
-    spheres, capsules and half-spaces have cheap exact kernels and are not bounded.
-    """
-    if isinstance(primitive, Box):
-        return primitive.center_m, primitive.rotation, primitive.half_extents_m
-    if isinstance(primitive, Cylinder):
-        half = np.array([primitive.radius_m, primitive.radius_m, primitive.half_length_m])
-        return primitive.center_m, primitive.rotation, half
-    return None
-
-
 class ObstaclePotential:
     """:math:`U = -\\sum u(\\rho)` over links × primitives, with its joint-space gradient.
 
@@ -159,13 +146,6 @@ class ObstaclePotential:
         self.link_indices: tuple[int, ...] = tuple(int(i) for i in link_indices)
         # Stacked kernel parameters per primitive type, built once per obstacle tuple.
         self.obstacle_set: ObstacleSet = ObstacleSet(self.obstacles)
-        self._kernel_parameters = [primitive._kernel_parameters() for primitive in self.obstacles]
-        bounds = [bounding_box(primitive) for primitive in self.obstacles]
-        self._bounded = np.array([b is not None for b in bounds], dtype=bool)
-        bounded = [b for b in bounds if b is not None]
-        self._bound_centers = np.array([b[0] for b in bounded], dtype=float).reshape(-1, 3)
-        self._bound_rotations = np.array([b[1] for b in bounded], dtype=float).reshape(-1, 3, 3)
-        self._bound_half_extents = np.array([b[2] for b in bounded], dtype=float).reshape(-1, 3)
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
@@ -174,9 +154,9 @@ class ObstaclePotential:
     def compute_near_clearances(self, state: ChainState) -> LinkClearances:
         """Like :meth:`compute_clearances`, exact only where the potential can be nonzero.
 
-        A pair (link, box or cylinder) whose slab clearance to the primitive's bounding box
-        (:func:`bounding_box`; the largest gap between the link's and the box's projections on
-        one box axis, a lower bound) exceeds ρ₀ has u = 0 and du/dρ = 0, so its exact closest point is not
+        A pair (link, box or cylinder) whose slab clearance to the box or to the cylinder's
+        bounding box (the largest gap between the link's and the box's projections on one box
+        axis, a lower bound) exceeds ρ₀ has u = 0 and du/dρ = 0, so its exact closest point is not
         needed for U or ∂U/∂q: it gets clearance +inf, fraction 0 and gradient 0. The others
         (and every half-space) are computed exactly. U and ∂U/∂q from the result equal those
         from :meth:`compute_clearances`; the clearances themselves are exact only below ρ₀.
@@ -185,33 +165,15 @@ class ObstaclePotential:
         indices = np.asarray(self.link_indices, dtype=int)
         points = state.link_points_m
         starts, ends = points[:, indices - 1], points[:, indices]
-        shape = starts.shape[:2] + (len(self.obstacles),)
-        clearance = np.full(shape, np.inf)
-        fraction = np.zeros(shape)
-        gradient = np.zeros(shape + (3,))
-        near = np.ones(shape, dtype=bool)
-        if self._bound_centers.size:
-            # Slab bound: along each axis of a bounding box, the gap between the segment's
-            # projection and the box's extent is a lower bound of the distance.
-            local_starts = ((starts[..., None, :] - self._bound_centers)[..., None, :] @ self._bound_rotations)[..., 0, :]
-            local_ends = ((ends[..., None, :] - self._bound_centers)[..., None, :] @ self._bound_rotations)[..., 0, :]
-            gap = np.maximum(
-                np.minimum(local_starts, local_ends) - self._bound_half_extents,
-                -self._bound_half_extents - np.maximum(local_starts, local_ends),
-            )
-            bound = np.max(gap, axis=-1) - self.link_radius_m
-            near[..., self._bounded] = bound <= self.firas.influence_distance_m
-        for k in np.flatnonzero(np.any(near, axis=(0, 1))):
-            rows = near[..., k]
-            primitive = self.obstacles[k]
-            start = starts[rows]
-            # The kernel directly (inputs are already (M, 3) float arrays): same numbers as
-            # Primitive.compute_segment_distance without its argument checks.
-            sd, t, _, normal = type(primitive)._segment_kernel(start, ends[rows] - start, **self._kernel_parameters[k])
-            clearance[rows, k] = sd - self.link_radius_m
-            fraction[rows, k] = t
-            gradient[rows, k] = normal
-        return LinkClearances(clearance, fraction, gradient, self.link_indices)
+        if not self.obstacles:
+            shape = starts.shape[:2] + (0,)
+            return LinkClearances(np.empty(shape), np.empty(shape), np.empty(shape + (3,)), self.link_indices)
+        # The bare segment's distance is the capsule's plus the radius.
+        result = self.obstacle_set.compute_segment_distances(
+            starts, ends, cutoff_m=self.firas.influence_distance_m + self.link_radius_m
+        )
+        return LinkClearances(result.signed_distance_m - self.link_radius_m, result.segment_fraction,
+                              result.gradient, self.link_indices)
 
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
         """U ≤ 0 for each configuration of the batch, (B,)."""
@@ -229,14 +191,14 @@ class ObstaclePotential:
             clearances: From :meth:`compute_clearances` on the same state.
             link_point_jacobians: Jacobians of ``P[0..n]``, (B, n+1, 3, n).
         """
-        indices = np.asarray(self.link_indices, dtype=int)
         _, derivative = self.firas.compute_value_and_derivative(clearances.clearance_m)  # (B, L, K)
-        start_jacobians = link_point_jacobians[:, indices - 1]  # (B, L, 3, n)
-        end_jacobians = link_point_jacobians[:, indices]
-        t = clearances.segment_fraction[..., None, None]  # (B, L, K, 1, 1)
-        point_jacobians = (1.0 - t) * start_jacobians[:, :, None] + t * end_jacobians[:, :, None]
-        distance_gradient = np.einsum("blkx,blkxn->blkn", clearances.gradient, point_jacobians)
-        return -np.einsum("blk,blkn->bn", derivative, distance_gradient)
+        gradient = np.empty((link_point_jacobians.shape[0], link_point_jacobians.shape[-1]))
+        _accumulate_potential_gradient(
+            np.ascontiguousarray(derivative), np.ascontiguousarray(clearances.gradient),
+            np.ascontiguousarray(clearances.segment_fraction), np.ascontiguousarray(link_point_jacobians),
+            np.asarray(self.link_indices, dtype=np.int64), gradient,
+        )
+        return gradient
 
 
 @dataclass(frozen=True)
@@ -285,3 +247,26 @@ class JointLimitBarrier:
         value = 0.0 - np.sum(values[..., :count] + values[..., count:], axis=-1)
         gradient = -(slopes[..., :count] - slopes[..., count:])
         return value, gradient
+
+
+@kernel
+def _accumulate_potential_gradient(derivative, distance_gradient, fraction, point_jacobians, link_indices, out):
+    """out[b] = −Σ_{l,k} u'(ρ) ∇ρᵀ ((1 − t) J_{P[i−1]} + t J_{P[i]}) (:meth:`ObstaclePotential.compute_potential_gradient`)."""
+    batch, links, primitives = derivative.shape
+    joints = point_jacobians.shape[-1]
+    for b in range(batch):
+        for j in range(joints):
+            out[b, j] = 0.0
+        for l in range(links):
+            link = link_indices[l]
+            for k in range(primitives):
+                slope = derivative[b, l, k]
+                if slope == 0.0:  # outside ρ₀: no contribution (and its gradient may be a placeholder)
+                    continue
+                t = fraction[b, l, k]
+                for j in range(joints):
+                    rate = 0.0
+                    for c in range(3):
+                        moving = (1.0 - t) * point_jacobians[b, link - 1, c, j] + t * point_jacobians[b, link, c, j]
+                        rate += distance_gradient[b, l, k, c] * moving
+                    out[b, j] -= slope * rate
