@@ -25,6 +25,7 @@ Measurement (DESIGN.md, "Shared data types"):
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -79,6 +80,10 @@ def _transform(rotation: np.ndarray, translation: np.ndarray) -> coal.Transform3
     transform.setRotation(np.asarray(rotation, dtype=float))
     transform.setTranslation(np.asarray(translation, dtype=float))
     return transform
+
+
+_IDENTITY = np.eye(3)
+_IDENTITY.setflags(write=False)
 
 
 def to_coal_shape(primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
@@ -168,6 +173,9 @@ class CameraWindow:
         self.seed: int = int(seed)
         self.rng: np.random.Generator = np.random.default_rng(self.seed)
         self.memory: dict[str, Primitive] = {}
+        self._coal_shapes: weakref.WeakKeyDictionary[Primitive, tuple[coal.CollisionGeometry, coal.Transform3s]] = (
+            weakref.WeakKeyDictionary()
+        )
 
     def clone(self, seed: int | None = None) -> "CameraWindow":
         """A fresh window with the same geometry and noise, empty memory, and the given seed."""
@@ -205,11 +213,20 @@ class CameraWindow:
         center = self.compute_center(hand_position_m)
         if self.shape == "sphere":
             return bool(primitive.compute_signed_distance(center) <= self.radius_m)
-        shape, placement = to_coal_shape(primitive)
+        shape, placement = self._coal_shape(primitive)
         request = coal.CollisionRequest()
         request.security_margin = CONTACT_MARGIN_M
         result = coal.CollisionResult()
-        return bool(coal.collide(self._window_shape, _transform(np.eye(3), center), shape, placement, request, result))
+        return bool(coal.collide(self._window_shape, _transform(_IDENTITY, center), shape, placement, request, result))
+
+    def _coal_shape(self, primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        # Primitives are immutable and static obstacles are the same objects every step:
+        # build each coal shape once.
+        cached = self._coal_shapes.get(primitive)
+        if cached is None:
+            cached = to_coal_shape(primitive)
+            self._coal_shapes[primitive] = cached
+        return cached
 
     # -- measurement -------------------------------------------------------------------------
 

@@ -15,6 +15,9 @@ scale.x = diameter, a half-space is a thin CUBE on its boundary plane whose z ax
 
 from __future__ import annotations
 
+import functools
+import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,29 +59,36 @@ class PrimitiveRecord:
     points_m: tuple[tuple[float, float, float], ...] = ()
 
 
+# The conversions below run on Python floats: on 3- and 4-vectors numpy's per-call overhead is
+# ten times the arithmetic, and these run for every target of every step in every process.
+
+
 def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w) of a rotation matrix, w ≥ 0 (Shepperd's method)."""
-    m = np.asarray(rotation, dtype=float)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float).tolist()
+    trace = m00 + m11 + m22
     if trace > 0.0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s)
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s)
     else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s])
-    q = q / np.linalg.norm(q)
-    return -q if q[3] < 0.0 else q
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[3] / norm < 0.0 else 1.0
+    return np.array([sign * (q[0] / norm), sign * (q[1] / norm), sign * (q[2] / norm), sign * (q[3] / norm)])
 
 
 def quaternion_to_rotation(quaternion_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a quaternion (x, y, z, w); normalised first."""
-    x, y, z, w = np.asarray(quaternion_xyzw, dtype=float) / np.linalg.norm(quaternion_xyzw)
+    x, y, z, w = (float(v) for v in quaternion_xyzw)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -90,19 +100,37 @@ def quaternion_to_rotation(quaternion_xyzw: np.ndarray) -> np.ndarray:
 
 def _rotation_with_z(direction: np.ndarray) -> np.ndarray:
     """A rotation whose third column is the unit ``direction`` (used for approach and normals)."""
-    z_axis = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x_axis = helper - (helper @ z_axis) * z_axis
-    x_axis /= np.linalg.norm(x_axis)
-    return np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
+    dx, dy, dz = (float(v) for v in direction)
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    zx, zy, zz = dx / norm, dy / norm, dz / norm
+    hx, hy, hz = (1.0, 0.0, 0.0) if abs(zx) < 0.9 else (0.0, 1.0, 0.0)
+    along = hx * zx + hy * zy + hz * zz
+    xx, xy, xz = hx - along * zx, hy - along * zy, hz - along * zz
+    norm = math.sqrt(xx * xx + xy * xy + xz * xz)
+    xx, xy, xz = xx / norm, xy / norm, xz / norm
+    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx  # z × x
+    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
 
 
 def _triple(values: np.ndarray) -> tuple[float, float, float]:
     return (float(values[0]), float(values[1]), float(values[2]))
 
 
+#: Records of primitives already encoded. Static obstacles are the same objects every step, and
+#: primitives are immutable, so each is encoded once (entries die with their primitive).
+_ENCODED: weakref.WeakKeyDictionary[Primitive, PrimitiveRecord] = weakref.WeakKeyDictionary()
+
+
 def encode_primitive(primitive: Primitive) -> PrimitiveRecord:
     """Marker form of a primitive."""
+    record = _ENCODED.get(primitive)
+    if record is None:
+        record = _encode_primitive(primitive)
+        _ENCODED[primitive] = record
+    return record
+
+
+def _encode_primitive(primitive: Primitive) -> PrimitiveRecord:
     identity = (0.0, 0.0, 0.0, 1.0)
     if isinstance(primitive, Sphere):
         diameter = 2.0 * primitive.radius_m
@@ -128,8 +156,14 @@ def encode_primitive(primitive: Primitive) -> PrimitiveRecord:
     raise TypeError(f"cannot encode primitive of type {type(primitive).__name__}")
 
 
+@functools.lru_cache(maxsize=1024)
 def decode_primitive(record: PrimitiveRecord) -> Primitive:
     """Primitive from its Marker form.
+
+    Memoised on the record's value (records are immutable, primitives too): the camera reports the
+    same static obstacles every step, and handing back the same primitive object lets every
+    per-obstacle cache downstream (potential, AMSIP evaluator) hit instead of rebuilding, in the
+    nodes and in-process alike.
 
     Raises:
         ValueError: Unknown kind or inconsistent fields.

@@ -368,6 +368,9 @@ class HandTrajectory:
         times = self._as_times(times_s)
         clamped = np.clip(times, 0.0, self.duration_s)
         indices = self._segment_indices(clamped)
+        if indices.size and indices.min() == indices.max():  # the common case: one segment (no masks)
+            k = int(indices[0])
+            return self._resolved[k].compute_positions(clamped - self.start_times_s[k])
         positions = np.empty((times.shape[0], 3))
         for k in np.unique(indices):
             rows = indices == k
