@@ -1068,7 +1068,7 @@ def _evaluate_feasible(
     rows = np.flatnonzero(feasible)
     for start in range(0, rows.size, chunk_size):
         chunk = rows[start : start + chunk_size]
-        amsip[chunk] = evaluator.compute_batch(configurations[chunk]).amsip
+        amsip[chunk] = evaluator.compute_amsip(configurations[chunk])
     return amsip
 
 
