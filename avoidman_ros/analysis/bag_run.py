@@ -264,8 +264,16 @@ def _nearest(times: np.ndarray, time_s: float, tolerance_s: float) -> int | None
 # ==============================================================================================
 
 
-def rebuild_scenario(info: RunInfo, path: Path | str = "<bag>"):
+def rebuild_scenario(info: RunInfo, path: Path | str = "<bag>", notes: list[str] | None = None):
     """The scenario of a run: the recorded YAML (exact, overrides applied), else name + overrides.
+
+    The recorded YAML comes from the bag, i.e. from whoever made the file: it is parsed with
+    ``yaml.safe_load`` (tags such as ``!!python/object`` are errors, never executed).
+
+    Args:
+        info: The run's ``avoidman_run`` record.
+        path: The bag, for messages.
+        notes: Receives a one-line warning when the recorded YAML exists but is not used.
 
     Raises:
         RunLoadError: Neither validates.
@@ -282,10 +290,16 @@ def rebuild_scenario(info: RunInfo, path: Path | str = "<bag>"):
         except (yaml.YAMLError, ConfigurationError, ValueError) as error:
             errors.append(" ".join(str(error).split()))
     try:
-        return load_scenario(info.scenario_name, list(info.overrides))
+        scenario = load_scenario(info.scenario_name, list(info.overrides))
     except (ConfigurationError, ValueError) as error:
         errors.append(" ".join(str(error).split()))
-    raise RunLoadError(f"{path}: cannot rebuild scenario {info.scenario_name!r}: {'; '.join(errors)}")
+        raise RunLoadError(f"{path}: cannot rebuild scenario {info.scenario_name!r}: {'; '.join(errors)}") from None
+    if errors and notes is not None:
+        notes.append(
+            f"{path}: recorded scenario YAML not used ({errors[0]}); analysed with scenario "
+            f"{info.scenario_name!r} and the recorded overrides as installed here"
+        )
+    return scenario
 
 
 # ==============================================================================================
@@ -404,7 +418,8 @@ def _load(bag: BagReader, path: Path) -> BagRun:
             raise RunLoadError(f"{path}: {bag.damage}; no topic {', '.join(missing)} before the damage (it has {present})")
         raise RunLoadError(f"{path}: not an avoidman run: no topic {', '.join(missing)} (it has {present})")
     info = _parse_info(path, bag.metadata())
-    scenario = rebuild_scenario(info, path)
+    scenario_notes: list[str] = []
+    scenario = rebuild_scenario(info, path, scenario_notes)
     if info.mode not in scenario.modes:
         raise RunLoadError(f"{path}: unknown mode {info.mode!r} in the '{RUN_METADATA}' metadata")
     preview_time_s, preview_count = _preview_settings(scenario, info.mode)
@@ -486,7 +501,7 @@ def _load(bag: BagReader, path: Path) -> BagRun:
 
     state_stamps = np.array(sorted(states), dtype=np.int64)
     nq = states[int(state_stamps[0])].size
-    run_warnings: list[str] = []
+    run_warnings: list[str] = list(scenario_notes)
     recorded_summary = None
     if summary_text is not None:
         try:

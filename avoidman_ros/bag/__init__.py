@@ -8,6 +8,8 @@
   (or with mcap_ros2 on a machine without rclpy), and reads truncated files up to the damage.
 * :mod:`~avoidman_ros.bag.schemas` builds the ``ros2msg`` schema text from the installed
   ``.msg`` files, exactly as rosbag2 does.
+* :func:`~avoidman_ros.bag.recover.recover_bag` copies what a truncated bag still holds into a
+  complete one (for readers that need the summary, e.g. rosbags).
 
 The error classes live here so writer and reader share them without importing each other.
 """
@@ -32,4 +34,15 @@ __all__ = [
     "BagWriter",
     "RawBagMessage",
     "TopicInfo",
+    "recover_bag",
 ]
+
+
+def __getattr__(name: str) -> object:
+    # recover_bag is imported on first use, so ``python -m avoidman_ros.bag.recover`` does not
+    # find its own module already imported by the package.
+    if name == "recover_bag":
+        from avoidman_ros.bag.recover import recover_bag
+
+        return recover_bag
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

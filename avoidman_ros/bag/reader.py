@@ -28,6 +28,7 @@ from mcap.stream_reader import StreamReader
 
 from avoidman_ros.bag import BagDamagedWarning, BagError
 from avoidman_ros.bag.schemas import split_type_name
+from avoidman_ros.ros_environment import ensure_ament_prefix_path
 
 _MAGIC = b"\x89MCAP0\r\n"
 _PROFILE = "ros2"
@@ -147,14 +148,40 @@ def duration_ns(value: dict[str, int]) -> int:
     return min(int(value["sec"]) * _NS_PER_S + int(value["nsec"]), 2**63 - 1)
 
 
+def is_installed_message_type(package: str, name: str) -> bool:
+    """True if the ament index lists ``package/msg/name`` as a ROS 2 interface.
+
+    Type names come from files and from the DDS graph, i.e. from others: importing ``package``
+    unchecked would run the import-time code of any installed Python module a crafted bag names
+    (``this/msg/X`` prints the Zen of Python, others do worse). Only packages that registered the
+    message with rosidl (the ``rosidl_interfaces`` resource, what ``ros2 interface list`` reads)
+    are imported.
+    """
+    ensure_ament_prefix_path()
+    try:
+        from ament_index_python.resources import get_resource
+    except ImportError:
+        return False
+    try:
+        content, _ = get_resource("rosidl_interfaces", package)
+    except (LookupError, OSError, ValueError):
+        return False
+    entries = {line.strip() for line in content.splitlines()}
+    return f"msg/{name}.msg" in entries or f"msg/{name}.idl" in entries
+
+
 def import_message_class(type_name: str) -> type:
     """The installed Python class of a message type (``pkg/msg/Type`` or ``pkg/Type``).
 
+    Only types the ament index lists are imported (see :func:`is_installed_message_type`).
+
     Raises:
-        ImportError: The package is not installed.
+        ImportError: The type is not an installed ROS 2 message (or its package does not import).
         AttributeError: The package has no such message.
     """
     package, name = split_type_name(type_name)
+    if not is_installed_message_type(package, name):
+        raise ImportError(f"{package}/msg/{name} is not an installed ROS 2 message type (ament index)")
     try:
         from rosidl_runtime_py.utilities import get_message  # type: ignore[import-not-found]
 
@@ -447,6 +474,14 @@ class BagReader:
     def metadata(self) -> dict[str, dict[str, str]]:
         """MCAP metadata records, name -> key/value dict (for a repeated name, the last record)."""
         return {name: dict(values) for name, values in self._metadata.items()}
+
+    def channels(self) -> list[tuple[Schema, Channel]]:
+        """Every MCAP channel (topic) with its schema record, in channel id order."""
+        return [(self._schemas[channel.schema_id], channel) for _, channel in sorted(self._channels.items())]
+
+    def records(self) -> Iterator[tuple[Schema, Channel, Message]]:
+        """Every readable message as MCAP records (schema, channel, message), for copying a bag."""
+        return self._iter_records(None)
 
     def schema_text(self, topic: str) -> str:
         """The ``ros2msg`` (or ``ros2idl``) schema text stored for a topic."""

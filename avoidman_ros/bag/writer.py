@@ -207,6 +207,67 @@ class _Topic:
         self.count = 0
 
 
+def build_rosbag2_metadata(
+    file_name: str, topics: Sequence[_Topic], first_log_time_ns: int | None, last_log_time_ns: int | None, ros_distro: str
+) -> dict[str, Any]:
+    """rosbag2 BagMetadata (version 9) as ``YAML::convert<BagMetadata>::encode`` builds it.
+
+    Args:
+        file_name: The bag's file name (rosbag2 stores paths relative to the bag directory).
+        topics: Every topic with its message count.
+        first_log_time_ns: Earliest log time, None before the first message.
+        last_log_time_ns: Latest log time, None before the first message.
+        ros_distro: ``ros_distro`` field.
+    """
+    # rosbag2 initialises starting_time to time_point::max() before the first message.
+    start = first_log_time_ns if first_log_time_ns is not None else 2**63 - 1
+    duration = 0
+    if first_log_time_ns is not None and last_log_time_ns is not None:
+        duration = last_log_time_ns - first_log_time_ns
+    count = sum(topic.count for topic in topics)
+    topic_entries = [
+        {
+            "topic_metadata": {
+                "name": topic.name,
+                "type": topic.type_name,
+                "serialization_format": MESSAGE_ENCODING,
+                # Version 9 embeds the profiles as YAML nodes here (the channel metadata keeps
+                # the string form).
+                "offered_qos_profiles": topic.qos_profiles,
+                "type_description_hash": topic.type_hash,
+            },
+            "message_count": topic.count,
+        }
+        for topic in topics
+    ]
+    return {
+        "version": ROSBAG2_METADATA_VERSION,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": count,
+        "topics_with_message_count": topic_entries,
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [file_name],
+        "files": [
+            {
+                "path": file_name,
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "duration": {"nanoseconds": duration},
+                "message_count": count,
+            }
+        ],
+        "custom_data": {},
+        "ros_distro": ros_distro,
+    }
+
+
+def rosbag2_metadata_record(metadata: dict[str, Any]) -> dict[str, str]:
+    """The ``rosbag2`` MCAP metadata record's content: ``serialized_metadata`` = the YAML text."""
+    return {"serialized_metadata": yaml.safe_dump(metadata, sort_keys=False, default_flow_style=False)}
+
+
 class BagWriter:
     """Chunked MCAP writer for serialized ROS 2 messages, laid out like ``ros2 bag record``.
 
@@ -486,50 +547,9 @@ class BagWriter:
             self._flushed_position = position
 
     def _rosbag2_metadata(self) -> dict[str, Any]:
-        """rosbag2 BagMetadata (version 9) as ``YAML::convert<BagMetadata>::encode`` builds it."""
-        # rosbag2 initialises starting_time to time_point::max() before the first message.
-        start = self._first_log_time_ns if self._first_log_time_ns is not None else 2**63 - 1
-        duration = 0
-        if self._first_log_time_ns is not None and self._last_log_time_ns is not None:
-            duration = self._last_log_time_ns - self._first_log_time_ns
-        count = self.message_count
-        topics = [
-            {
-                "topic_metadata": {
-                    "name": topic.name,
-                    "type": topic.type_name,
-                    "serialization_format": MESSAGE_ENCODING,
-                    # Version 9 embeds the profiles as YAML nodes here (the channel metadata keeps
-                    # the string form).
-                    "offered_qos_profiles": topic.qos_profiles,
-                    "type_description_hash": topic.type_hash,
-                },
-                "message_count": topic.count,
-            }
-            for topic in self._topics.values()
-        ]
-        return {
-            "version": ROSBAG2_METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": count,
-            "topics_with_message_count": topics,
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.path.name],
-            "files": [
-                {
-                    "path": self.path.name,
-                    "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": duration},
-                    "message_count": count,
-                }
-            ],
-            "custom_data": {},
-            "ros_distro": self.ros_distro,
-        }
+        return build_rosbag2_metadata(
+            self.path.name, list(self._topics.values()), self._first_log_time_ns, self._last_log_time_ns, self.ros_distro
+        )
 
     def _write_rosbag2_metadata(self) -> None:
-        text = yaml.safe_dump(self._rosbag2_metadata(), sort_keys=False, default_flow_style=False)
-        self._writer.add_metadata(ROSBAG2_METADATA_NAME, {"serialized_metadata": text})
+        self._writer.add_metadata(ROSBAG2_METADATA_NAME, rosbag2_metadata_record(self._rosbag2_metadata()))

@@ -61,6 +61,11 @@ RECORDED_TOPICS = (
 #: Seconds to wait for nodes to stop after SIGINT before SIGKILL.
 STOP_TIMEOUT_S = 20.0
 
+#: Signals that end a run like Ctrl-C: SIGINT, SIGTERM (kill, timeout, systemd) and SIGHUP
+#: (terminal closed). The nodes run in their own sessions, so on SIGTERM/SIGHUP's default action
+#: they would outlive the launcher with the bag unfinalised.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
 
 class _PlainDumper(yaml.SafeDumper):
     """YAML without anchors/aliases: rcl's parameter-file parser rejects them."""
@@ -217,6 +222,11 @@ class NodeProcesses:
         return " | ".join(text[-lines:])
 
 
+def _raise_interrupt(signum: int, frame: object) -> None:
+    """Signal handler: stop the run the way Ctrl-C does."""
+    raise KeyboardInterrupt(signum)
+
+
 def read_peak_rss_mib(pid: int) -> float | None:
     """Peak resident set size (``VmHWM`` of /proc/<pid>/status) in MiB, None where unreadable."""
     try:
@@ -278,6 +288,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = TerminalProgress(f"{scenario.name}/{arguments.mode} (graph)")
     started = time.perf_counter()
     interrupted = False
+    previous_handlers = {signum: signal.signal(signum, _raise_interrupt) for signum in STOP_SIGNALS[1:]}
+    previous_handlers[signal.SIGINT] = signal.getsignal(signal.SIGINT)
     try:
         for name in NODE_NAMES:
             nodes.start(name, params_file, environment, work, capture_stdout=(name == "simulator"))
@@ -298,9 +310,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        # A second Ctrl-C must not cut the orderly stop short: the recorder, stopped last, would be
+        # left running with its bag unfinalised. The stop is bounded (STOP_TIMEOUT_S, then SIGKILL).
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, signal.SIG_IGN)
         # Producers first, the recorder last, so it drains everything before finalising the bag.
         nodes.stop([name for name in NODE_NAMES if name != "recorder"])
         nodes.stop(["recorder"])
+        for signum, handler in previous_handlers.items():
+            signal.signal(signum, handler)
     if interrupted:
         print(f"avoidman-launch: interrupted; bag finalised at {bag}", file=sys.stderr)
         return 130

@@ -22,7 +22,8 @@ Limits (enforced, and counted so that results can report them):
 
 * commands are clipped to ±``robot.velocity_limits_rad_s`` (``speed_limit_hits`` counts the
   joint-steps whose command exceeded the limit by more than a relative 1e-12, so a controller
-  that scales exactly to the limit is not counted for rounding);
+  that scales exactly to the limit is not counted for rounding); a NaN component is replaced by 0
+  (the joint holds) and counted as a hit;
 * positions are clipped to the joint limits after the step (``joint_limit_hits`` counts the
   clipped joint-steps) and the actuator velocity of a clipped joint is zeroed if it points into
   the limit.
@@ -208,8 +209,12 @@ class KinematicSimulator:
         command = np.asarray(command, dtype=float)
         if command.shape != (self.robot.nq,):
             raise ValueError(f"command must have shape ({self.robot.nq},), got {command.shape}")
-        speed_limited = np.abs(command) > self._speed_limits * (1.0 + SPEED_LIMIT_TOLERANCE)
-        applied = np.clip(command, -self._speed_limits, self._speed_limits)
+        # A NaN component (a broken controller) holds its joint, like a drive rejecting the
+        # command, and counts as clipped; otherwise it would turn q into NaN for the rest of the
+        # episode. ±inf is clipped to the limit like any other too-fast command.
+        not_a_number = np.isnan(command)
+        speed_limited = not_a_number | (np.abs(command) > self._speed_limits * (1.0 + SPEED_LIMIT_TOLERANCE))
+        applied = np.clip(np.where(not_a_number, 0.0, command), -self._speed_limits, self._speed_limits)
         q, velocity = self._integrate(self.q, self.velocity, applied)
 
         above, below = q > self._upper, q < self._lower
