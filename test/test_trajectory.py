@@ -140,3 +140,24 @@ def test_invalid_trajectories_are_rejected():
         LineSegment([0, 0, 0], [1, 0, 0], 1.0, approach=[0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="times_s"):
         planar_path().compute_targets(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("scenario_name", ["planar_af", "pa10_curve"])
+def test_single_time_views_equal_the_batched_path_bitwise(scenario_name):
+    """compute_target / compute_task_velocity (the per-step fast path) give the batched numbers."""
+    from avoidman_ros.core.robot import TaskKind
+    from avoidman_ros.core.scenario import load_scenario
+
+    trajectory = load_scenario(scenario_name).trajectory
+    boundaries = list(trajectory.start_times_s) + [trajectory.duration_s]
+    times = np.concatenate([np.linspace(-1.0, trajectory.duration_s + 1.0, 997), boundaries,
+                            np.nextafter(boundaries, -np.inf), np.nextafter(boundaries, np.inf)])
+    batch = trajectory.compute_targets(times)
+    for kind in (TaskKind.PLANAR_POSITION, TaskKind.POSITION_APPROACH):
+        velocities = trajectory.compute_task_velocities(times, kind)
+        for index, time_s in enumerate(times):
+            np.testing.assert_array_equal(trajectory.compute_task_velocity(time_s, kind), velocities[index])
+    for index, time_s in enumerate(times):
+        target = trajectory.compute_target(time_s)
+        np.testing.assert_array_equal(target.position_m, batch.position_m[index])
+        np.testing.assert_array_equal(target.approach, batch.approach[index])

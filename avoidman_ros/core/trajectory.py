@@ -21,6 +21,9 @@ tracks; planar tasks ignore it.
 
 from __future__ import annotations
 
+import bisect
+import math
+
 from dataclasses import dataclass, field
 from typing import Sequence, Union
 
@@ -334,6 +337,8 @@ class HandTrajectory:
         self._approaches: np.ndarray = np.array(
             [self.approach if s.approach is None else s.approach for s in self.segments]
         )
+        self._end_times_list: list[float] = self.end_times_s.tolist()
+        self._start_times_list: list[float] = self.start_times_s.tolist()
         self._start_position: np.ndarray = self._resolved[0].compute_positions(np.zeros(1))[0]
         last = self._resolved[-1]
         self._end_position: np.ndarray = last.compute_positions(np.array([last.duration_s]))[0]
@@ -401,9 +406,19 @@ class HandTrajectory:
         indices = self._segment_indices(np.clip(times, 0.0, self.duration_s))
         return HandTargetBatch(times.copy(), self.compute_positions(times), self._approaches[indices].copy())
 
+    def _segment_of(self, time_s: float) -> int:
+        """:meth:`_segment_indices` of one time (bisect on floats: numpy costs more per call here)."""
+        return min(bisect.bisect_right(self._end_times_list, time_s), len(self.segments) - 1)
+
     def compute_target(self, time_s: float) -> HandTarget:
-        """r_d(t) as a :class:`~avoidman_ros.core.robot.HandTarget`."""
-        return self.compute_targets(np.array([float(time_s)]))[0]
+        """r_d(t) as a :class:`~avoidman_ros.core.robot.HandTarget` (equal to ``compute_targets([t])[0]``)."""
+        time_s = float(time_s)
+        if not math.isfinite(time_s):
+            raise ValueError("times_s must be finite")
+        clamped = min(max(time_s, 0.0), self.duration_s)
+        k = self._segment_of(clamped)
+        position = self._resolved[k].compute_positions(np.array([clamped - self._start_times_list[k]]))[0]
+        return HandTarget(position, self._approaches[k].copy())
 
     def compute_task_velocities(self, times_s: np.ndarray | Sequence[float], task_kind: TaskKind) -> np.ndarray:
         """Task velocity ṙ_d at B times in the rows of the task Jacobian, (B, m).
@@ -417,8 +432,17 @@ class HandTrajectory:
         return np.concatenate([linear, np.zeros((linear.shape[0], 2))], axis=1)
 
     def compute_task_velocity(self, time_s: float, task_kind: TaskKind) -> np.ndarray:
-        """ṙ_d(t), (m,): the B = 1 view of :meth:`compute_task_velocities`."""
-        return self.compute_task_velocities(np.array([float(time_s)]), task_kind)[0]
+        """ṙ_d(t), (m,): the B = 1 view of :meth:`compute_task_velocities` (same numbers)."""
+        time_s = float(time_s)
+        if not math.isfinite(time_s):
+            raise ValueError("times_s must be finite")
+        rows = 2 if task_kind is TaskKind.PLANAR_POSITION else 5
+        velocity = np.zeros(rows)
+        if 0.0 <= time_s < self.duration_s:
+            k = self._segment_of(time_s)
+            linear = self._resolved[k].compute_velocities(np.array([time_s - self._start_times_list[k]]))[0]
+            velocity[: min(rows, 3)] = linear[: min(rows, 3)]
+        return velocity
 
     def compute_segment_index(self, time_s: float) -> int:
         """Index of the segment active at t (clamped to the first / last)."""
