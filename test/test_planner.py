@@ -5,13 +5,15 @@ fitness functions, exhaustive enumeration of layered sequences, grid searches of
 from the core AmsipEvaluator directly, and a greedy reachable baseline for the offline planner.
 """
 
+import copy
 import itertools
+import math
 
 import numpy as np
 import pytest
 
 from avoidman_ros.core.amsip import AmsipEvaluator
-from avoidman_ros.core.geometry import Sphere
+from avoidman_ros.core.geometry import Box, Sphere
 from avoidman_ros.core.ik import PlanarRedundancy
 from avoidman_ros.core.planner import (
     GeneticAlgorithmSettings,
@@ -268,6 +270,164 @@ def test_periodic_distance_wraps():
     assert distances[0, 2] == pytest.approx(3.1, abs=1e-12)
 
 
+def brute_force_distance(a, b, width, periodic):
+    """Niche distance of two parameter vectors by hand (math, one gene at a time)."""
+    total = 0.0
+    for x, y, w in zip(a, b, width):
+        gap = abs(float(x) - float(y))
+        if periodic:
+            gap = math.fmod(gap, w)
+            gap = min(gap, w - gap)
+        total += gap * gap
+    return math.sqrt(total)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_compiled_niche_distances_equal_a_brute_force_double_loop(periodic, d):
+    rng = np.random.default_rng(d + 10 * periodic)
+    lower, upper = -np.pi * np.ones(d), np.pi * np.ones(d)
+    ga = make_ga(parameter_lower=lower, parameter_upper=upper, periodic=periodic, branch_count=3)
+    parameters = rng.uniform(lower, upper, size=(40, d))
+    parameters[5] = parameters[4]  # a zero distance
+    if not periodic:
+        parameters[7] = rng.uniform(3 * lower, 3 * upper)  # outside the bounds: no wrapping applies
+    branches = rng.integers(0, 3, size=40)
+    distances = ga.compute_distances(parameters, branches)
+    width = upper - lower
+    for i in range(40):
+        for j in range(40):
+            if branches[i] != branches[j]:
+                assert distances[i, j] == np.inf
+            else:
+                expected = brute_force_distance(parameters[i], parameters[j], width, periodic)
+                assert distances[i, j] == pytest.approx(expected, rel=1e-15, abs=1e-15)
+    # Parameters a whole number of widths apart are the same point on the circle.
+    if periodic:
+        shifted = ga.compute_distances(np.stack([parameters[0], parameters[0] + 2 * width]), np.zeros(2, dtype=int))
+        assert shifted[0, 1] == pytest.approx(0.0, abs=1e-12)
+
+
+def brute_force_clearing(parameters, branches, fitness, feasible, radius, width, periodic):
+    """Clearing with capacity 1 and ranks by the textbook definition (Pétrowski 1996), in Python."""
+    fitness = [-math.inf if math.isnan(f) else float(f) for f in fitness]
+    count = len(fitness)
+    order = sorted(range(count), key=lambda i: (not feasible[i], -fitness[i]))  # stable
+    winners, cleared = [], set()
+    for index in order:
+        if index in cleared:
+            continue
+        winners.append(index)
+        for other in range(count):
+            same_niche = branches[other] == branches[index]
+            if same_niche and brute_force_distance(parameters[index], parameters[other], width, periodic) <= radius:
+                cleared.add(other)
+    is_winner = set(winners)
+    rank_order = sorted(range(count), key=lambda i: (not feasible[i], i not in is_winner, -fitness[i]))
+    ranks = [0] * count
+    for rank, index in enumerate(rank_order):
+        ranks[index] = rank
+    return winners, ranks
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_clearing_equals_a_pure_python_clearing(seed):
+    rng = np.random.default_rng(300 + seed)
+    periodic = seed % 2 == 1
+    lower, upper = np.array([-np.pi, -np.pi]), np.array([np.pi, np.pi])
+    ga = make_ga(parameter_lower=lower, parameter_upper=upper, periodic=periodic, branch_count=2, niche_radius=0.6)
+    count = 64
+    # Clusters (so that niches clear several individuals), exact fitness ties, NaN and infeasible.
+    centres = rng.uniform(lower, upper, size=(5, 2))
+    parameters = centres[rng.integers(0, 5, size=count)] + rng.normal(0.0, 0.3, size=(count, 2))
+    parameters = lower + np.mod(parameters - lower, upper - lower)
+    branches = rng.integers(0, 2, size=count)
+    fitness = np.round(rng.normal(size=count), 1)
+    fitness[rng.integers(0, count, size=3)] = np.nan
+    feasible = rng.random(count) < 0.8
+    winners, ranks = ga.compute_clearing(parameters, branches, fitness, feasible)
+    expected_winners, expected_ranks = brute_force_clearing(
+        parameters, branches, fitness, feasible, 0.6, upper - lower, periodic
+    )
+    assert winners.tolist() == expected_winners
+    assert ranks.tolist() == expected_ranks
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+@pytest.mark.parametrize("branch_count", [1, 3])
+def test_compiled_breeding_follows_the_operators_draw_for_draw(periodic, branch_count):
+    """Offspring equal the GA operators written out in Python with the generator's own calls."""
+    lower, upper = np.array([-1.0, -2.0]), np.array([1.0, 2.0])
+    ga = make_ga(
+        parameter_lower=lower, parameter_upper=upper, periodic=periodic, branch_count=branch_count,
+        niche_radius=0.4, mutation_scale=0.3, rng=np.random.default_rng(7),
+    )
+    s = ga.settings
+    rng = np.random.default_rng(8)
+    fitness, feasible = rng.normal(size=64), rng.random(64) < 0.9
+    parameters, branches = ga.parameters.copy(), ga.branches.copy()
+    winners, ranks = ga.compute_clearing(parameters, branches, fitness, feasible)
+    elites = winners[feasible[winners]][: s.elite_count]
+    twin = np.random.Generator(np.random.PCG64())
+    twin.bit_generator.state = copy.deepcopy(ga.rng.bit_generator.state)
+    ga.advance(fitness, feasible)
+
+    offspring = 64 - elites.size - s.immigrant_count
+    contenders = twin.integers(0, 64, size=(2, offspring, s.tournament_size))
+    blend = twin.uniform(-s.blend_alpha, 1.0 + s.blend_alpha, size=(offspring, 2))
+    crossing_draw = twin.random(offspring)
+    mutate_draw = twin.random((offspring, 2))
+    forced = twin.integers(0, 2, size=offspring)
+    noise = twin.normal(0.0, 1.0, size=(offspring, 2))
+    if branch_count > 1:
+        jump_draw, shift = twin.random(offspring), twin.integers(1, branch_count, size=offspring)
+    immigrants = twin.uniform(lower, upper, size=(s.immigrant_count, 2))
+    immigrant_branches = twin.integers(0, branch_count, size=s.immigrant_count)
+    width = (upper - lower).tolist()
+    children, child_branches = [], []
+    for c in range(offspring):
+        a, b = (min(contenders[side, c], key=lambda i: ranks[i]) for side in range(2))
+        difference = [float(parameters[b, k] - parameters[a, k]) for k in range(2)]
+        if periodic:
+            difference = [g - w * round(g / w) for g, w in zip(difference, width)]
+        mates = branches[a] == branches[b] and math.sqrt(sum(g * g for g in difference)) <= 3.0 * 0.4
+        crossing = crossing_draw[c] < s.crossover_rate and mates
+        mutate = [mutate_draw[c, k] < s.mutation_rate for k in range(2)]
+        if not crossing and not any(mutate):
+            mutate[forced[c]] = True
+        child = []
+        for k in range(2):
+            value = float(parameters[a, k]) + (blend[c, k] if crossing else 0.0) * difference[k]
+            value += noise[c, k] * (s.mutation_scale * width[k]) if mutate[k] else 0.0
+            if periodic:
+                value = lower[k] + (value - lower[k]) % width[k]
+            else:
+                value = min(max(value, lower[k]), upper[k])
+            child.append(value)
+        children.append(child)
+        branch = int(branches[a])
+        if branch_count > 1 and jump_draw[c] < s.branch_mutation_rate:
+            branch = (branch + int(shift[c])) % branch_count
+        child_branches.append(branch)
+    expected = np.concatenate([parameters[elites], np.array(children), immigrants])
+    np.testing.assert_array_equal(ga.parameters, expected)
+    np.testing.assert_array_equal(ga.branches, np.concatenate([branches[elites], child_branches, immigrant_branches]))
+    assert twin.random() == ga.rng.random()  # the same number of draws
+
+
+def test_evaluator_is_reused_for_equal_obstacles_and_rebuilt_for_changed_ones(planar_robot):
+    planner = make_planar_planner(planar_robot)
+    box = Box(center_m=np.array([0.5, 1.0, 0.0]), half_extents_m=np.array([0.2, 0.3, 0.5]))
+    first = planner.compute_evaluator([box])
+    same_values = Box(center_m=box.center_m.copy(), half_extents_m=box.half_extents_m.copy())
+    assert planner.compute_evaluator([same_values]) is first  # e.g. decoded again from a message
+    moved = Box(center_m=np.array([0.5, 1.0 + 1e-12, 0.0]), half_extents_m=box.half_extents_m.copy())
+    rebuilt = planner.compute_evaluator([moved])
+    assert rebuilt is not first
+    assert rebuilt.obstacle_potential.obstacles[0] is moved
+    assert planner.compute_evaluator([moved, box]) is not rebuilt
+
+
 def test_inject_replaces_unevaluated_individuals_and_is_evaluated_next():
     ga = make_ga(seed=11)
     fitness = gaussians(CENTRES, AMPLITUDES, SIGMA)
@@ -360,6 +520,40 @@ def test_dp_matches_exhaustive_enumeration(seed):
         assert sequence.total_score == pytest.approx(best_total, abs=1e-12)
         recomputed = sum(scores[level][index] for level, index in enumerate(sequence.indices))
         assert recomputed == pytest.approx(best_total, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_dp_ties_and_branch_labels_match_exhaustive_enumeration(seed):
+    """Exact ties (scores in quarters) go to the lowest final node, then the lowest predecessors."""
+    rng = np.random.default_rng(400 + seed)
+    n, counts = 2, [4, 5, 3, 4]
+    root = np.zeros(n)
+    levels = [rng.uniform(-1.0, 1.0, size=(k, n)) * (i + 1) / 2 for i, k in enumerate(counts)]
+    scores = [rng.integers(-1, 5, size=k) / 4.0 for k in counts]
+    labels = [np.array([0])] + [rng.integers(0, 2, size=k) for k in counts]
+    steps = rng.uniform(0.7, 1.4, size=(len(counts), n))
+    sequence = compute_reachable_sequence(
+        root, levels, scores, steps, root_branch=0, level_branches=[np.asarray(b) for b in labels[1:]]
+    )
+    best = None  # (depth, total, reversed indices) maximising depth, total, then minimising indices
+    for depth in range(1, len(counts) + 1):
+        for choice in itertools.product(*[range(k) for k in counts[:depth]]):
+            previous, label, total, ok = root, 0, 0.0, True
+            for level, index in enumerate(choice):
+                node = levels[level][index]
+                ok = scores[level][index] >= 0 and labels[level + 1][index] == label
+                ok = ok and bool(np.all(np.abs(node - previous) <= steps[level]))
+                if not ok:
+                    break
+                total, previous, label = total + scores[level][index], node, labels[level + 1][index]
+            key = (depth, total, tuple(-i for i in reversed(choice)))
+            if ok and (best is None or key > best):
+                best = key
+    if best is None:
+        assert sequence.depth == 0
+    else:
+        assert (sequence.depth, sequence.total_score) == best[:2]
+        assert sequence.indices == tuple(-i for i in reversed(best[2]))
 
 
 @pytest.mark.parametrize("seed", range(4))

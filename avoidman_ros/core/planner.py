@@ -25,6 +25,7 @@ No rclpy here. Angles in rad, lengths in m, times in s.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avoidman_ros.core.amsip import AmsipEvaluator
+from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.ik import (
     make_redundancy_parametrization,
@@ -179,6 +181,254 @@ class PlannedPath:
             return np.zeros(n)
         k = int(np.searchsorted(times, time_s, side="right")) - 1
         return (self.configurations[k + 1] - self.configurations[k]) / (times[k + 1] - times[k])
+
+
+# ==============================================================================================
+# Compiled kernels of the GA (core/compiled.py): one population of 64 is too small for numpy,
+# whose per-call overhead dominated (dozens of calls per generation and population)
+# ==============================================================================================
+
+
+@kernel
+def _niche_distance(parameters: np.ndarray, i: int, j: int, width: np.ndarray, periodic: bool) -> float:
+    """Euclidean distance of rows i and j in parameter units, the shortest way round if periodic.
+
+    The operations are those of the former numpy expression (|Δ|, then mod and min with the
+    bound width, then the root of the sum of squares in joint order), so results are bitwise
+    the same.
+    """
+    total = 0.0
+    for k in range(parameters.shape[1]):
+        difference = abs(parameters[i, k] - parameters[j, k])
+        if periodic:
+            # Shortest way round the circle of circumference = the bound width. The modulo is
+            # skipped when it is the identity (0 ≤ |Δ| < width, always true of bounded
+            # parameters): fmod is by far the costliest operation here.
+            if difference >= width[k]:
+                difference = difference % width[k]
+            other = width[k] - difference
+            if other < difference:
+                difference = other
+        total += difference * difference
+    return np.sqrt(total)
+
+
+@kernel
+def _compute_niche_distances(
+    parameters: np.ndarray, branches: np.ndarray, width: np.ndarray, periodic: bool
+) -> np.ndarray:
+    """Pairwise niche distances ``(P, P)``, +inf across branches (see :func:`_niche_distance`)."""
+    count = parameters.shape[0]
+    distances = np.empty((count, count))
+    for i in range(count):
+        for j in range(count):
+            if branches[i] == branches[j]:
+                distances[i, j] = _niche_distance(parameters, i, j, width, periodic)
+            else:
+                distances[i, j] = np.inf
+    return distances
+
+
+@kernel
+def _sort_by_keys(first: np.ndarray, second: np.ndarray, fitness: np.ndarray) -> np.ndarray:
+    """Stable order by ``first`` descending, then ``second`` descending, then fitness descending.
+
+    Equal to ``np.lexsort((-fitness, ~second, ~first))`` for bool keys and non-NaN fitness.
+    Insertion sort: P is a few dozen individuals, and it is stable by construction.
+    """
+    count = fitness.shape[0]
+    order = np.arange(count)
+    for position in range(1, count):
+        index = order[position]
+        cursor = position
+        while cursor > 0:
+            other = order[cursor - 1]
+            # Does ``index`` go strictly before ``other``? Ties keep the population order.
+            if first[index] != first[other]:
+                before = first[index]
+            elif second[index] != second[other]:
+                before = second[index]
+            else:
+                before = fitness[index] > fitness[other]
+            if not before:
+                break
+            order[cursor] = other
+            cursor -= 1
+        order[cursor] = index
+    return order
+
+
+@kernel
+def _clear_niches(
+    parameters: np.ndarray,
+    branches: np.ndarray,
+    fitness: np.ndarray,
+    feasible: np.ndarray,
+    width: np.ndarray,
+    periodic: bool,
+    niche_radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Clearing with capacity 1 and the ranks, see :meth:`OneStepGeneticAlgorithm.compute_clearing`.
+
+    ``fitness`` has no NaN (the caller maps NaN to −inf). Only the winners' rows of the distance
+    matrix are needed, so they are computed on the fly.
+    """
+    count = fitness.shape[0]
+    # Feasible first, then by fitness descending; stable so ties keep the population order.
+    order = _sort_by_keys(feasible, np.zeros(count, dtype=np.bool_), fitness)
+    cleared = np.zeros(count, dtype=np.bool_)
+    is_winner = np.zeros(count, dtype=np.bool_)
+    winner_count = 0
+    for index in order:
+        if cleared[index]:
+            continue
+        is_winner[index] = True
+        winner_count += 1
+        for other in range(count):
+            if cleared[other]:
+                continue  # clearing twice changes nothing: skip the distance
+            # Other branches are other niches: their distance is +inf, inside only if the radius is.
+            if branches[other] == branches[index]:
+                inside = _niche_distance(parameters, index, other, width, periodic) <= niche_radius
+            else:
+                inside = np.inf <= niche_radius
+            if inside:
+                cleared[other] = True
+    winners = np.empty(winner_count, dtype=np.int64)
+    position = 0
+    for index in order:
+        if is_winner[index]:
+            winners[position] = index
+            position += 1
+    # Rank order (feasible, winner, fitness; stable): within each feasibility block of ``order``
+    # the winners come first, then the cleared, each in ``order``'s order — a stable partition.
+    ranks = np.empty(count, dtype=np.int64)
+    rank = 0
+    block_start = 0
+    while block_start < count:
+        block_end = block_start
+        while block_end < count and feasible[order[block_end]] == feasible[order[block_start]]:
+            block_end += 1
+        for wanted in (True, False):
+            for position in range(block_start, block_end):
+                if is_winner[order[position]] == wanted:
+                    ranks[order[position]] = rank
+                    rank += 1
+        block_start = block_end
+    return winners, ranks
+
+
+@kernel
+def _bound_value(value: float, lower: float, upper: float, width: float, periodic: bool) -> float:
+    """One parameter back inside its bounds: wrapped if periodic, else clipped (NaN stays NaN)."""
+    if periodic:
+        offset = value - lower
+        # The modulo is the identity on (0, width) (the common case, a small step): skip it.
+        if not (offset > 0.0 and offset < width):
+            offset = offset % width
+        return lower + offset
+    if value < lower:
+        return lower
+    if value > upper:
+        return upper
+    return value
+
+
+@kernel
+def _breed_offspring(
+    parameters: np.ndarray,
+    branches: np.ndarray,
+    ranks: np.ndarray,
+    contenders: np.ndarray,
+    uniforms: np.ndarray,
+    forced_gene: np.ndarray,
+    noise: np.ndarray,
+    jump_draws: np.ndarray,
+    shifts: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    width: np.ndarray,
+    periodic: bool,
+    branch_count: int,
+    blend_low: float,
+    blend_range: float,
+    crossover_rate: float,
+    mutation_rate: float,
+    mating_radius: float,
+    mutation_sigma: np.ndarray,
+    branch_mutation_rate: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Offspring of one generation from pre-drawn random numbers (see ``_breed``).
+
+    Args:
+        parameters: ``(P, d)`` evaluated population.
+        branches: ``(P,)`` int64 its branches.
+        ranks: ``(P,)`` int64 selection ranks, 0 the best.
+        contenders: ``(2, C, T)`` int64 tournament contenders of the two parents.
+        uniforms: ``(2 C d + C,)`` uniform [0, 1) draws: blend (C, d), crossing (C,), mutate (C, d).
+        forced_gene: ``(C,)`` int64 gene mutated in a child that would be a clone.
+        noise: ``(C, d)`` standard normal draws.
+        jump_draws: ``(C,)`` uniform draws of the branch jump (empty if one branch).
+        shifts: ``(C,)`` int64 branch shifts 1..branch_count−1 (empty if one branch).
+        lower, upper, width: ``(d,)`` bounds and their difference.
+        periodic: Parameters wrap.
+        branch_count: Number of branches.
+        blend_low, blend_range: BLX-α interval start −α and length (1 + α) − (−α).
+        crossover_rate, mutation_rate, branch_mutation_rate: Probabilities.
+        mating_radius: Mating restriction distance, parameter units.
+        mutation_sigma: ``(d,)`` mutation standard deviation, parameter units.
+
+    Returns:
+        Tuple ``(children (C, d), child_branches (C,) int64)``.
+    """
+    offspring_count = contenders.shape[1]
+    d = parameters.shape[1]
+    children = np.empty((offspring_count, d))
+    child_branches = np.empty(offspring_count, dtype=np.int64)
+    difference = np.empty(d)
+    mutate = np.empty(d, dtype=np.bool_)
+    crossing_offset = offspring_count * d
+    mutate_offset = crossing_offset + offspring_count
+    for child in range(offspring_count):
+        # Tournament on the ranks: the first contender of lowest rank (np.argmin's tie rule).
+        parent = np.empty(2, dtype=np.int64)
+        for side in range(2):
+            best = contenders[side, child, 0]
+            for slot in range(1, contenders.shape[2]):
+                contender = contenders[side, child, slot]
+                if ranks[contender] < ranks[best]:
+                    best = contender
+            parent[side] = best
+        first, second = parent[0], parent[1]
+        for k in range(d):
+            value = parameters[second, k] - parameters[first, k]
+            if periodic:
+                value = value - width[k] * np.rint(value / width[k])
+            difference[k] = value
+        # Squared length summed as numpy's reduction does for d ≤ 8: first term + (0 + the rest).
+        rest = 0.0
+        for k in range(1, d):
+            rest += difference[k] * difference[k]
+        squared = difference[0] * difference[0] + rest if d > 1 else difference[0] * difference[0]
+        # BLX-α with mating restriction (same branch, within mating_radius), as in ``_breed``.
+        mates = branches[first] == branches[second] and np.sqrt(squared) <= mating_radius
+        crossing = uniforms[crossing_offset + child] < crossover_rate and mates
+        any_mutation = False
+        for k in range(d):
+            mutate[k] = uniforms[mutate_offset + child * d + k] < mutation_rate
+            any_mutation = any_mutation or mutate[k]
+        if not crossing and not any_mutation:
+            mutate[forced_gene[child]] = True
+        for k in range(d):
+            weight = blend_low + blend_range * uniforms[child * d + k] if crossing else 0.0
+            value = parameters[first, k] + weight * difference[k]
+            step = noise[child, k] * mutation_sigma[k] if mutate[k] else 0.0
+            children[child, k] = _bound_value(value + step, lower[k], upper[k], width[k], periodic)
+        child_branches[child] = branches[first]
+        if branch_count > 1 and jump_draws[child] < branch_mutation_rate:
+            child_branches[child] = (child_branches[child] + shifts[child]) % branch_count
+    return children, child_branches
+
 
 
 # ==============================================================================================
@@ -417,8 +667,8 @@ class OneStepGeneticAlgorithm:
     # -- geometry of the parameter space ---------------------------------------------------------
 
     def _sample(self, count: int) -> tuple[np.ndarray, np.ndarray]:
-        shape = (count, self.parameter_dimension)
-        parameters = self.rng.uniform(self.parameter_lower, self.parameter_upper, size=shape)
+        # lower + width · U[0, 1) is what ``Generator.uniform(lower, upper)`` computes, draw for draw.
+        parameters = self.parameter_lower + self._width * self.rng.random((count, self.parameter_dimension))
         branches = self.rng.integers(0, self.branch_count, size=count)
         return parameters, branches
 
@@ -427,13 +677,6 @@ class OneStepGeneticAlgorithm:
         if self.periodic:
             return self.parameter_lower + np.mod(parameters - self.parameter_lower, self._width)
         return np.clip(parameters, self.parameter_lower, self.parameter_upper)
-
-    def _difference(self, to: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """``to − start``, the shortest way round if periodic."""
-        difference = to - start
-        if self.periodic:
-            difference = difference - self._width * np.round(difference / self._width)
-        return difference
 
     def compute_distances(self, parameters: np.ndarray, branches: np.ndarray) -> np.ndarray:
         """Pairwise niche distances of a population, ``(P, P)``; +inf across branches.
@@ -445,13 +688,9 @@ class OneStepGeneticAlgorithm:
         Returns:
             Euclidean distances in parameter units (wrapped if periodic).
         """
-        difference = np.abs(parameters[:, None, :] - parameters[None, :, :])
-        if self.periodic:
-            # Shortest way round the circle of circumference = the bound width.
-            difference = np.mod(difference, self._width)
-            difference = np.minimum(difference, self._width - difference)
-        distances = np.sqrt(np.einsum("ijk,ijk->ij", difference, difference))
-        return np.where(branches[:, None] == branches[None, :], distances, np.inf)
+        parameters = np.ascontiguousarray(parameters, dtype=float)
+        branches = np.ascontiguousarray(branches, dtype=np.int64)
+        return _compute_niche_distances(parameters, branches, self._width, self.periodic)
 
     # -- niching and ranking -----------------------------------------------------------------------
 
@@ -470,25 +709,17 @@ class OneStepGeneticAlgorithm:
             Tuple ``(winners, ranks)``: niche-winner indices in rank order (best first), and
             ``(P,)`` int ranks, 0 the best (feasible, winner, fitness; lexicographic).
         """
-        fitness = np.where(np.isnan(fitness), -np.inf, np.asarray(fitness, dtype=float))
-        feasible = np.asarray(feasible, dtype=bool)
-        count = fitness.shape[0]
-        # Feasible first, then by fitness descending; stable so ties keep the population order.
-        order = np.lexsort((-fitness, ~feasible))
-        distances = self.compute_distances(parameters, branches)
-        inside = distances <= self.settings.niche_radius
-        cleared = np.zeros(count, dtype=bool)
-        is_winner = np.zeros(count, dtype=bool)
-        for index in order:
-            if cleared[index]:
-                continue
-            is_winner[index] = True
-            cleared |= inside[index]
-        winners = order[is_winner[order]]
-        rank_order = np.lexsort((-fitness, ~is_winner, ~feasible))
-        ranks = np.empty(count, dtype=int)
-        ranks[rank_order] = np.arange(count)
-        return winners, ranks
+        fitness = np.asarray(fitness, dtype=float)
+        fitness = np.where(np.isnan(fitness), -np.inf, fitness)
+        return _clear_niches(
+            np.ascontiguousarray(parameters, dtype=float),
+            np.ascontiguousarray(branches, dtype=np.int64),
+            fitness,
+            np.ascontiguousarray(feasible, dtype=bool),
+            self._width,
+            self.periodic,
+            float(self.settings.niche_radius),
+        )
 
     # -- the generation ----------------------------------------------------------------------------
 
@@ -534,50 +765,59 @@ class OneStepGeneticAlgorithm:
         return peaks
 
     def _breed(self, ranks: np.ndarray, feasible_winners: np.ndarray) -> None:
-        """Next population = elites, then offspring, then immigrants."""
+        """Next population = elites, then offspring, then immigrants.
+
+        Offspring: tournament selection on the ranks (scale-free: AMSIP magnitudes differ between
+        robots); BLX-α blend along the (wrapped) segment between the parents with mating
+        restriction (only parents of the same branch within mating_radius mate, since a blend of
+        two different peaks usually lands in a valley between them); Gaussian mutation per gene,
+        one gene forced in a child that would otherwise be a clone (cleared at once, a wasted
+        evaluation); branch mutation, a jump to another branch (same parameters, other IK
+        solution). The arithmetic is :func:`_breed_offspring`; the random numbers are drawn here,
+        in the generator's order (one ``random`` call stands for the former ``uniform`` blend,
+        crossing and mutation draws, which consume the same doubles in the same order).
+        """
         settings = self.settings
         size = settings.population_size
         d = self.parameter_dimension
+        rng = self.rng
         elites = feasible_winners[: settings.elite_count]
         offspring_count = size - elites.size - settings.immigrant_count
-
-        # Tournament selection on the ranks (scale-free: AMSIP magnitudes differ between robots).
-        contenders = self.rng.integers(0, size, size=(2, offspring_count, settings.tournament_size))
-        contender_ranks = ranks[contenders]
-        pick = np.argmin(contender_ranks, axis=-1)
-        parents = np.take_along_axis(contenders, pick[..., None], axis=-1)[..., 0]  # (2, C)
-        first, second = self.parameters[parents[0]], self.parameters[parents[1]]
-
-        # BLX-α blend along the (wrapped) segment between the parents, with mating restriction:
-        # only parents of the same branch within mating_radius mate, since a blend of two
-        # different peaks usually lands in a valley between them.
-        difference = self._difference(second, first)
-        mates = (self.branches[parents[0]] == self.branches[parents[1]]) & (
-            np.sqrt(np.sum(difference * difference, axis=-1)) <= settings.mating_radius_factor * settings.niche_radius
-        )
-        blend = self.rng.uniform(-settings.blend_alpha, 1.0 + settings.blend_alpha, size=(offspring_count, d))
-        crossing = (self.rng.random(offspring_count) < settings.crossover_rate) & mates
-        children = first + np.where(crossing[:, None], blend, 0.0) * difference
-        child_branches = self.branches[parents[0]].copy()
-
-        # Gaussian mutation, per gene; a child that is neither blended nor mutated would be a
-        # clone (cleared at once, a wasted evaluation), so one of its genes is mutated.
-        mutate = self.rng.random((offspring_count, d)) < settings.mutation_rate
-        forced_gene = self.rng.integers(0, d, size=offspring_count)
-        clone = ~crossing & ~mutate.any(axis=-1)
-        mutate[np.flatnonzero(clone), forced_gene[clone]] = True
-        noise = self.rng.normal(0.0, 1.0, size=(offspring_count, d)) * (settings.mutation_scale * self._width)
-        children = self._bound(children + np.where(mutate, noise, 0.0))
-
-        # Branch mutation: a jump to another branch (same parameters, other IK solution).
+        contenders = rng.integers(0, size, size=(2, offspring_count, settings.tournament_size))
+        uniforms = rng.random(2 * offspring_count * d + offspring_count)
+        forced_gene = rng.integers(0, d, size=offspring_count)
+        noise = rng.normal(0.0, 1.0, size=(offspring_count, d))
         if self.branch_count > 1:
-            jump = self.rng.random(offspring_count) < settings.branch_mutation_rate
-            shift = self.rng.integers(1, self.branch_count, size=offspring_count)
-            child_branches = np.where(jump, (child_branches + shift) % self.branch_count, child_branches)
-
+            jump_draws = rng.random(offspring_count)
+            shifts = rng.integers(1, self.branch_count, size=offspring_count)
+        else:
+            jump_draws, shifts = np.zeros(0), np.zeros(0, dtype=np.int64)
+        children, child_branches = _breed_offspring(
+            self.parameters,
+            self.branches,
+            ranks,
+            contenders,
+            uniforms,
+            forced_gene,
+            noise,
+            jump_draws,
+            shifts,
+            self.parameter_lower,
+            self.parameter_upper,
+            self._width,
+            self.periodic,
+            self.branch_count,
+            -settings.blend_alpha,
+            (1.0 + settings.blend_alpha) - (-settings.blend_alpha),
+            settings.crossover_rate,
+            settings.mutation_rate,
+            settings.mating_radius_factor * settings.niche_radius,
+            settings.mutation_scale * self._width,
+            settings.branch_mutation_rate,
+        )
         immigrants, immigrant_branches = self._sample(settings.immigrant_count)
         self.parameters = np.concatenate([self.parameters[elites], children, immigrants], axis=0)
-        self.branches = np.concatenate([self.branches[elites], child_branches, immigrant_branches]).astype(int)
+        self.branches = np.concatenate([self.branches[elites], child_branches, immigrant_branches])
         self._keep_priority = np.concatenate(
             [np.arange(elites.size, 0, -1, dtype=float), np.zeros(offspring_count + settings.immigrant_count)]
         )
@@ -642,32 +882,93 @@ class OneStepGeneticAlgorithm:
 DENSE_TRANSITION_PAIRS = 262144
 
 
-def _compute_transitions_dense(
-    previous_configurations: np.ndarray,
-    previous_values: np.ndarray,
+@kernel
+def _run_dense_levels(
+    start: int,
+    stop: int,
+    root: np.ndarray,
     configurations: np.ndarray,
+    offsets: np.ndarray,
+    scores: np.ndarray,
+    allowed: np.ndarray,
     steps: np.ndarray,
-    blocked: tuple[np.ndarray, np.ndarray] | None = None,
-    labels: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Best reachable predecessor of every node, all pairs (small levels).
+    root_label: int,
+    labels: np.ndarray,
+    use_labels: bool,
+    blocked: np.ndarray,
+    values: np.ndarray,
+    back_pointers: np.ndarray,
+) -> int:
+    """DP levels ``start..stop−1`` over all node pairs (:func:`compute_reachable_sequence`).
 
-    ``blocked`` = (predecessor indices, node indices) of edges excluded besides the speed test;
-    ``labels`` = (predecessor labels, node labels): an edge must join equal labels.
+    Level i's nodes are rows ``offsets[i]:offsets[i+1]`` of the flat arrays; level −1 is the
+    root (value 0). A node's value is the best value of a reachable predecessor plus its score,
+    −inf if it has none or is not ``allowed``; its back pointer is that predecessor's index in
+    its level, the lowest index among ties (0 if none), as ``np.argmax`` would pick.
+
+    Args:
+        start: First level to compute; levels before it hold their values already.
+        stop: One past the last level to compute.
+        root: ``(n,)`` root configuration.
+        configurations: ``(K, n)`` node configurations of all levels.
+        offsets: ``(L + 1,)`` int64 first row of each level, then K.
+        scores: ``(K,)`` node scores.
+        allowed: ``(K,)`` bool, nodes that may be used.
+        steps: ``(L, n)`` largest joint moves into each level.
+        root_label: Branch label of the root (with ``use_labels``).
+        labels: ``(K,)`` int64 node labels; an edge must join equal labels (with ``use_labels``).
+        use_labels: Whether labels constrain the edges.
+        blocked: ``(m, 3)`` int64 rows (level, predecessor index, node index) of excluded edges.
+        values: ``(K,)`` DP values, written for the computed levels.
+        back_pointers: ``(K,)`` int64 back pointers, written for the computed levels.
+
+    Returns:
+        The first level in ``start..stop−1`` without allowed nodes or without any reachable one
+        (the depth reached), or ``stop``.
     """
-    # Joint by joint keeps the memory at k_{i-1} × k_i whatever n.
-    reach = np.broadcast_to(np.isfinite(previous_values)[:, None], (previous_values.size, configurations.shape[0]))
-    if labels is not None:
-        reach = reach & (labels[0][:, None] == labels[1][None, :])
-    for joint in range(configurations.shape[1]):
-        reach = reach & (
-            np.abs(configurations[None, :, joint] - previous_configurations[:, None, joint]) <= steps[joint]
-        )
-    candidates = np.where(reach, previous_values[:, None], -np.inf)
-    if blocked is not None and blocked[0].size:
-        candidates[blocked[0], blocked[1]] = -np.inf
-    best_previous = np.argmax(candidates, axis=0)
-    return candidates[best_previous, np.arange(configurations.shape[0])], best_previous
+    n = root.shape[0]
+    for level in range(start, stop):
+        begin, end = offsets[level], offsets[level + 1]
+        previous_begin = 0 if level == 0 else offsets[level - 1]
+        previous_count = 1 if level == 0 else offsets[level] - previous_begin
+        excluded = np.zeros((previous_count, end - begin), dtype=np.bool_)
+        for row in range(blocked.shape[0]):
+            if blocked[row, 0] == level:
+                excluded[blocked[row, 1], blocked[row, 2]] = True
+        any_allowed = False
+        any_reached = False
+        for node in range(begin, end):
+            values[node] = -np.inf
+            back_pointers[node] = 0
+            if not allowed[node]:
+                continue
+            any_allowed = True
+            best_value = -np.inf
+            best_previous = 0
+            for previous in range(previous_count):
+                previous_value = 0.0 if level == 0 else values[previous_begin + previous]
+                if not np.isfinite(previous_value) or excluded[previous, node - begin]:
+                    continue
+                if use_labels:
+                    previous_label = root_label if level == 0 else labels[previous_begin + previous]
+                    if previous_label != labels[node]:
+                        continue
+                within = True
+                for joint in range(n):
+                    previous_joint = root[joint] if level == 0 else configurations[previous_begin + previous, joint]
+                    if not abs(configurations[node, joint] - previous_joint) <= steps[level, joint]:
+                        within = False
+                        break
+                if within and previous_value > best_value:
+                    best_value = previous_value
+                    best_previous = previous
+            back_pointers[node] = best_previous
+            if np.isfinite(best_value):
+                values[node] = best_value + scores[node]
+                any_reached = True
+        if not any_allowed or not any_reached:
+            return level
+    return stop
 
 
 def _compute_transitions_hashed(
@@ -683,8 +984,10 @@ def _compute_transitions_hashed(
 
     With cells of one step per hashed joint, :math:`|\\Delta q_j| \\le s_j` implies the cell indices
     differ by at most one, so the 3^h neighbouring cells hold every reachable predecessor: exact.
-    Ties go to the lowest predecessor index, as in the dense transition. ``blocked`` and
-    ``labels`` as in :func:`_compute_transitions_dense`.
+    Ties go to the lowest predecessor index, as in the dense transition
+    (:func:`_run_dense_levels`). ``blocked`` = (predecessor indices, node indices among the
+    allowed) of edges excluded besides the speed test; ``labels`` = (predecessor labels, node
+    labels): an edge must join equal labels.
     """
     count = configurations.shape[0]
     best_value = np.full(count, -np.inf)
@@ -841,81 +1144,114 @@ def compute_reachable_sequence(
     levels = len(level_configurations)
     if len(level_scores) != levels:
         raise ValueError("level_configurations and level_scores must have the same length")
-    root = np.asarray(root_configuration, dtype=float).reshape(1, -1)
-    n = root.shape[1]
+    root = np.ascontiguousarray(root_configuration, dtype=float).reshape(-1)
+    n = root.shape[0]
     steps = np.asarray(max_joint_steps, dtype=float)
-    steps = np.broadcast_to(steps, (levels, n)) if steps.ndim == 1 else steps.reshape(levels, n)
-    configurations = [np.asarray(c, dtype=float).reshape(-1, n) for c in level_configurations]
-    scores = [np.asarray(v, dtype=float).reshape(-1) for v in level_scores]
-    allowed = [np.isfinite(v) & (v >= minimum_score) for v in scores]
+    steps = np.ascontiguousarray(np.broadcast_to(steps, (levels, n)) if steps.ndim == 1 else steps.reshape(levels, n))
+    # All levels in flat arrays: level i is rows offsets[i]:offsets[i+1] (one kernel call per DP).
+    sizes = [np.shape(c)[0] if np.ndim(c) == 2 else np.size(c) // n for c in level_configurations]
+    offsets = np.zeros(levels + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum(sizes)
+    configurations = (
+        np.concatenate([np.asarray(c, dtype=float).reshape(-1, n) for c in level_configurations], axis=0)
+        if levels
+        else np.zeros((0, n))
+    )
+    scores = np.concatenate([np.asarray(v, dtype=float).reshape(-1) for v in level_scores]) if levels else np.zeros(0)
+    if scores.shape[0] != configurations.shape[0]:
+        raise ValueError("each level needs one score per node")
+    allowed = np.isfinite(scores) & (scores >= minimum_score)
     if (root_branch is None) != (level_branches is None):
         raise ValueError("give both root_branch and level_branches, or neither")
-    branches = None
+    labels = np.zeros(configurations.shape[0], dtype=np.int64)
     if level_branches is not None:
         if len(level_branches) != levels:
             raise ValueError("level_branches must have one array per level")
-        branches = [np.array([int(root_branch)])] + [
-            np.asarray(b, dtype=int).reshape(configurations[i].shape[0]) for i, b in enumerate(level_branches)
-        ]
-    # Position of each node among its level's allowed nodes (the transitions see only those).
-    allowed_position = [np.cumsum(a) - 1 for a in allowed]
+        labels = np.concatenate(
+            [np.asarray(b, dtype=np.int64).reshape(sizes[i]) for i, b in enumerate(level_branches)]
+        ) if levels else labels
+    use_labels = level_branches is not None
+    root_label = int(root_branch) if use_labels else 0
 
-    values: list[np.ndarray] = []  # per DP level reached: (k_i,) best total, −inf if unreachable
-    back_pointers: list[np.ndarray] = []
+    def level_slice(level: int) -> slice:
+        return slice(int(offsets[level]), int(offsets[level + 1]))
+
+    # Large levels (the offline planner's) go through the spatial hash; decided once per level
+    # since it depends on the node counts and configurations only.
+    hash_joints_of: list[np.ndarray | None] = [None] * levels
+    for level in range(levels):
+        previous_count = 1 if level == 0 else sizes[level - 1]
+        allowed_count = int(np.count_nonzero(allowed[level_slice(level)]))
+        if hash_joint_count > 0 and previous_count * allowed_count > DENSE_TRANSITION_PAIRS:
+            previous = root[None] if level == 0 else configurations[level_slice(level - 1)]
+            joints = _choose_hash_joints(
+                previous, configurations[level_slice(level)][allowed[level_slice(level)]], steps[level], hash_joint_count
+            )
+            hash_joints_of[level] = joints if joints.size else None
+
+    values = np.full(configurations.shape[0], -np.inf)  # best total per node, −inf if unreachable
+    back_pointers = np.zeros(configurations.shape[0], dtype=np.int64)
     verified: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # passable edges
     blocked: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # failed edges
 
-    def run_from(start: int) -> None:
-        del values[start:], back_pointers[start:]
-        for level in range(start, levels):
-            if level > 0 and len(values) < level:
-                return
-            previous_configurations = root if level == 0 else configurations[level - 1]
-            previous_values = np.zeros(1) if level == 0 else values[level - 1]
-            configurations_allowed = configurations[level][allowed[level]]
-            if configurations_allowed.shape[0] == 0:
-                return
-            excluded = None
-            if blocked[level]:
-                pairs = np.array(sorted(blocked[level]), dtype=int).reshape(-1, 2)
-                excluded = (pairs[:, 0], allowed_position[level][pairs[:, 1]])
-            labels = None
-            if branches is not None:
-                labels = (branches[level], branches[level + 1][allowed[level]])
-            hash_joints = np.zeros(0, dtype=int)
-            if hash_joint_count > 0 and previous_values.size * configurations_allowed.shape[0] > DENSE_TRANSITION_PAIRS:
-                hash_joints = _choose_hash_joints(
-                    previous_configurations, configurations_allowed, steps[level], hash_joint_count
-                )
-            if hash_joints.size:
-                best_value, best_allowed = _compute_transitions_hashed(
-                    previous_configurations,
-                    previous_values,
-                    configurations_allowed,
-                    steps[level],
-                    hash_joints,
-                    excluded,
-                    labels,
-                )
-            else:
-                best_value, best_allowed = _compute_transitions_dense(
-                    previous_configurations, previous_values, configurations_allowed, steps[level], excluded, labels
-                )
-            level_values = np.full(configurations[level].shape[0], -np.inf)
-            level_values[allowed[level]] = np.where(
-                np.isfinite(best_value), best_value + scores[level][allowed[level]], -np.inf
-            )
-            best_previous = np.zeros(configurations[level].shape[0], dtype=int)
-            best_previous[allowed[level]] = best_allowed
-            if not np.any(np.isfinite(level_values)):
-                return
-            values.append(level_values)
-            back_pointers.append(best_previous)
+    def run_hashed_level(level: int) -> bool:
+        """One level through :func:`_compute_transitions_hashed`; False if nothing is reached."""
+        rows = level_slice(level)
+        level_allowed = allowed[rows]
+        previous = root[None] if level == 0 else configurations[level_slice(level - 1)]
+        previous_values = np.zeros(1) if level == 0 else values[level_slice(level - 1)]
+        excluded = None
+        if blocked[level]:
+            pairs = np.array(sorted(blocked[level]), dtype=int).reshape(-1, 2)
+            excluded = (pairs[:, 0], (np.cumsum(level_allowed) - 1)[pairs[:, 1]])
+        level_labels = None
+        if use_labels:
+            previous_labels = np.array([root_label]) if level == 0 else labels[level_slice(level - 1)]
+            level_labels = (previous_labels, labels[rows][level_allowed])
+        best_value, best_allowed = _compute_transitions_hashed(
+            previous,
+            previous_values,
+            configurations[rows][level_allowed],
+            steps[level],
+            hash_joints_of[level],
+            excluded,
+            level_labels,
+        )
+        level_values = np.full(sizes[level], -np.inf)
+        level_values[level_allowed] = np.where(np.isfinite(best_value), best_value + scores[rows][level_allowed], -np.inf)
+        best_previous = np.zeros(sizes[level], dtype=np.int64)
+        best_previous[level_allowed] = best_allowed
+        values[rows], back_pointers[rows] = level_values, best_previous
+        return bool(level_allowed.any()) and bool(np.any(np.isfinite(level_values)))
 
-    def backtrack(index: int) -> list[int]:
+    def run_from(start: int) -> int:
+        """(Re)compute levels start.. (the earlier ones are kept); returns the depth reached."""
+        blocked_rows = np.array(
+            [(level, a, b) for level in range(start, levels) for a, b in sorted(blocked[level])], dtype=np.int64
+        ).reshape(-1, 3)
+        level = start
+        while level < levels:
+            if hash_joints_of[level] is not None:
+                if not run_hashed_level(level):
+                    return level
+                level += 1
+                continue
+            stop = level + 1
+            while stop < levels and hash_joints_of[stop] is None:
+                stop += 1
+            reached = _run_dense_levels(
+                level, stop, root, configurations, offsets, scores, allowed, steps, root_label, labels,
+                use_labels, blocked_rows, values, back_pointers,
+            )
+            if reached < stop:
+                return reached
+            level = stop
+        return levels
+
+    def backtrack(depth: int, index: int) -> list[int]:
         indices = [index]
-        for level in range(len(back_pointers) - 1, 0, -1):
-            indices.append(int(back_pointers[level][indices[-1]]))
+        for level in range(depth - 1, 0, -1):
+            indices.append(int(back_pointers[offsets[level] + indices[-1]]))
         return indices[::-1]
 
     def edges_of(indices: list[int]) -> list[tuple[int, int, int]]:
@@ -933,39 +1269,44 @@ def compute_reachable_sequence(
             budget_exhausted=exhausted,
         )
 
+    # Rows of the start and end configuration of an edge (level, a, b) in [root; configurations].
+    with_root = np.concatenate([root[None], configurations], axis=0)
     start = 0
     check_round = 0
     while True:
-        run_from(start)
-        depth = len(back_pointers)
+        depth = run_from(start)
         if depth == 0:
             return result((), -np.inf)
-        final_values = values[depth - 1]
-        best = backtrack(int(np.argmax(final_values)))
+        final_values = values[level_slice(depth - 1)]
+        best = backtrack(depth, int(np.argmax(final_values)))
         unknown_best = [e for e in edges_of(best) if (e[1], e[2]) not in verified[e[0]]]
         if transition_check is None or not unknown_best:
             return result(best, final_values[best[-1]])
         remaining = None if max_transition_checks is None else max_transition_checks - checked
         if remaining is not None and remaining < len(unknown_best):
             # Out of budget: the best sequence over the edges known to be passable.
-            indices, total = _compute_verified_sequence(scores, allowed, verified)
+            indices, total = _compute_verified_sequence(
+                [scores[level_slice(i)] for i in range(levels)], [allowed[level_slice(i)] for i in range(levels)], verified
+            )
             return result(indices, total, exhausted=True)
         # This round's batch: the unknown edges of the sequences to the best few deepest nodes.
         batch = min(2**check_round, TRANSITION_BATCH_MAX)
-        ends = np.argsort(-final_values, kind="stable")[:batch]
-        ends = ends[np.isfinite(final_values[ends])]
         unknown: dict[tuple[int, int, int], None] = dict.fromkeys(unknown_best)
-        for end in ends[1:]:
-            for edge in edges_of(backtrack(int(end))):
-                if (edge[1], edge[2]) not in verified[edge[0]]:
-                    unknown[edge] = None
+        if batch > 1:
+            ends = np.argsort(-final_values, kind="stable")[:batch]
+            for end in ends[1:][np.isfinite(final_values[ends[1:]])]:
+                for edge in edges_of(backtrack(depth, int(end))):
+                    if (edge[1], edge[2]) not in verified[edge[0]]:
+                        unknown[edge] = None
         edges = list(unknown)  # the best sequence's edges first
         if remaining is not None:
             edges = edges[:remaining]
         edge_levels = np.array([edge[0] for edge in edges], dtype=int)
-        starts = np.array([(root[0] if level == 0 else configurations[level - 1][a]) for level, a, _ in edges])
-        finals = np.array([configurations[level][b] for level, _, b in edges])
-        passable = np.asarray(transition_check(edge_levels, starts, finals), dtype=bool).reshape(len(edges))
+        start_rows = [0 if level == 0 else 1 + int(offsets[level - 1]) + a for level, a, _ in edges]
+        end_rows = [1 + int(offsets[level]) + b for level, _, b in edges]
+        passable = np.asarray(
+            transition_check(edge_levels, with_root[start_rows], with_root[end_rows]), dtype=bool
+        ).reshape(len(edges))
         checked += len(edges)
         rejected += int(np.count_nonzero(~passable))
         for (level, previous_index, index), ok in zip(edges, passable):
@@ -1038,25 +1379,47 @@ def _ik_targets(robot: Robot, targets: Sequence[HandTarget], counts: Sequence[in
     return Pa10Target(positions, approaches)
 
 
+def _primitive_key(primitive: Primitive) -> tuple:
+    """Exact value of a primitive: its type and the bytes of every field (arrays as float64)."""
+    values = []
+    for item in dataclasses.fields(primitive):
+        value = np.asarray(getattr(primitive, item.name))
+        values.append((value.dtype.str, value.shape, value.tobytes()))
+    return (type(primitive), tuple(values))
+
+
 class _EvaluatorCache:
-    """Rebuild the AMSIP evaluator only when the obstacle tuple changes (by element identity)."""
+    """Rebuild the AMSIP evaluator only when the obstacles change (by identity, else by value).
+
+    The nodes and the episode loop receive the seen obstacles as new objects every period (they
+    are decoded from a message), so an identity test alone rebuilt the evaluator every period,
+    a few hundred µs. Primitives equal in every field, bit for bit, give the same evaluator, so
+    the cached one is kept for them; primitives that are not dataclasses are compared by
+    identity only.
+    """
 
     def __init__(self, factory: Callable[[tuple[Primitive, ...]], AmsipEvaluator]) -> None:
         self._factory = factory
         self._obstacles: tuple[Primitive, ...] | None = None
+        self._keys: tuple | None = None
         self._evaluator: AmsipEvaluator | None = None
 
     def get(self, obstacles: Sequence[Primitive]) -> AmsipEvaluator:
         obstacles = tuple(obstacles)
-        same = (
-            self._obstacles is not None
-            and len(obstacles) == len(self._obstacles)
-            and all(a is b for a, b in zip(obstacles, self._obstacles))
-        )
-        if not same:
-            # Holding the tuple keeps its elements alive, so identity comparison stays sound.
-            self._obstacles = obstacles
-            self._evaluator = self._factory(obstacles)
+        cached = self._obstacles
+        if cached is not None and len(obstacles) == len(cached) and all(a is b for a, b in zip(obstacles, cached)):
+            return self._evaluator
+        keys = None
+        if all(dataclasses.is_dataclass(p) for p in obstacles):
+            keys = tuple(_primitive_key(p) for p in obstacles)
+            if keys == self._keys:
+                # Holding the new tuple keeps the identity fast path for the next period.
+                self._obstacles = obstacles
+                return self._evaluator
+        # Holding the tuple keeps its elements alive, so identity comparison stays sound.
+        self._obstacles = obstacles
+        self._keys = keys
+        self._evaluator = self._factory(obstacles)
         return self._evaluator
 
 
