@@ -57,6 +57,8 @@ def test_same_seed_same_result_different_seed_different_plan(tmp_path):
         (("--scenario", "planar_af", "--mode", "local", "--set", "novalue"), "novalue"),
         (("--scenario", "planar_af", "--mode", "local", "--json", "/nonexistent/x.json"), "/nonexistent"),
         (("--mode", "local",), "--scenario and --mode are required"),
+        (("--scenario", "planar_af", "--mode", "local", "--seed", "2147483648"), "argument --seed: expected an integer in 0..2147483647, got 2147483648"),
+        (("--scenario", "planar_af", "--mode", "local", "--json", "/tmp"), "--json /tmp: expected a file path, got a directory"),
     ],
 )
 def test_bad_input_one_line_status_2(arguments, fragment):

@@ -253,6 +253,60 @@ def test_trajectory_and_world_errors_name_the_element(tmp_path, planar_raw):
     expect_error(write(tmp_path, raw), "trajectory.segments", "plane z = 0", "0.2 m")
 
 
+def test_unreachable_trajectory_points_are_rejected_with_time_and_reach(tmp_path, planar_raw):
+    # planar4_100 reaches 4 m; the first segment A -> (10, 0) leaves the workspace on the way.
+    raw = copy.deepcopy(planar_raw)
+    raw["trajectory"]["segments"][0]["end_m"] = [10.0, 0.0]
+    error = expect_error(write(tmp_path, raw), "trajectory.segments[0]", "(0 m to 4 m from the base)", "at t = 3.87 s", "(4.02 m)")
+    assert error.key == "trajectory.segments[0]"
+    # A later segment is named by its own index: segment 2 of planar_af starts at t = 20 s.
+    raw = copy.deepcopy(planar_raw)
+    raw["trajectory"]["segments"][2]["end_m"] = [4.5, 2.15]
+    raw["trajectory"]["segments"][3]["start_m"] = [4.5, 2.15]
+    expect_error(write(tmp_path, raw), "trajectory.segments[2]", "planar4_100 can reach")
+    # The PA10's wrist centre must stay within d3 + d5 = 0.93 m of the shoulder.
+    expect_error(
+        find_scenario_directory() / "pa10_straight.yaml",
+        "trajectory.segments[0]",
+        "a wrist centre 0.03 m to 0.93 m from the shoulder",
+        overrides=["trajectory.segments.0.end_m=[2.0,0.0,0.3]"],
+    )
+
+
+def test_reachable_points_near_the_base_are_accepted(planar_raw, tmp_path):
+    # Equal links: the workspace is the full disc, so a point 0.14 m from the base is reachable.
+    raw = copy.deepcopy(planar_raw)
+    raw["trajectory"]["segments"] = [{"type": "line", "start_m": [0.10, 1.40], "end_m": [0.10, 0.10], "duration_s": 5.0}]
+    scenario = load_scenario(write(tmp_path, raw))
+    assert scenario.trajectory.end_target.position_m[:2] == pytest.approx([0.10, 0.10])
+
+
+def test_step_longer_than_the_episode_is_rejected():
+    path = find_scenario_directory() / "planar_af.yaml"
+    expect_error(path, "simulation.step_s", "no longer than simulation.duration_s = 2 s", "got 3 s",
+                 overrides=["simulation.duration_s=2.0", "simulation.step_s=3.0"])
+    assert load_scenario(path, ["simulation.duration_s=2.0", "simulation.step_s=2.0"]).simulation.step_s == 2.0
+
+
+def test_yaml_problems_name_file_and_line(tmp_path):
+    duplicate = tmp_path / "duplicate.yaml"
+    duplicate.write_text((find_scenario_directory() / "planar_af.yaml").read_text() + "\nsimulation:\n  step_s: 0.01\n")
+    error = expect_error(duplicate, "simulation", "expected each key once per mapping, got it again on line")
+    assert "(first on line" in str(error)
+    nested = tmp_path / "nested.yaml"
+    nested.write_text("robot:\n  name: planar4_100\n  name: pa10\n")
+    expect_error(nested, "robot.name", "again on line 3 (first on line 2)")
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes("name: caf\u00e9\n".encode("latin-1"))
+    expect_error(latin1, "<file>", "expected UTF-8 text, got byte 0xe9 at offset 9")
+    tagged = tmp_path / "tagged.yaml"
+    tagged.write_text("name: !!python/name:os.system\n")
+    expect_error(tagged, "line 1, column 7", "expected plain YAML data", "could not determine a constructor")
+    quirk = tmp_path / "quirk.yaml"
+    quirk.write_text(yaml.safe_dump({**yaml.safe_load((find_scenario_directory() / "planar_af.yaml").read_text()), "simulation": {"step_s": "1e-2"}}))
+    expect_error(quirk, "simulation.step_s", "got '1e-2' (YAML reads it as text; write it with a decimal point")
+
+
 # -- overrides -----------------------------------------------------------------------------------
 
 
@@ -326,7 +380,12 @@ def test_apply_overrides_copies_the_mapping():
 
 
 def test_unknown_scenario_name_lists_the_shipped_ones():
-    with pytest.raises(ConfigurationError, match="planar_af"):
+    with pytest.raises(ConfigurationError) as caught:
         load_scenario("no_such_scenario")
-    with pytest.raises(ConfigurationError, match="cannot read"):
+    assert str(caught.value) == (
+        f"{find_scenario_directory()}: scenario: expected a scenario name "
+        f"({', '.join(SHIPPED)}) or a path to a .yaml file, got 'no_such_scenario'"
+    )
+    with pytest.raises(ConfigurationError) as caught:
         load_scenario("/nonexistent/scenario.yaml")
+    assert str(caught.value) == "/nonexistent/scenario.yaml: <file>: cannot read (No such file or directory); expected a readable YAML file"

@@ -17,23 +17,25 @@ Usage::
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from avoidman_ros.cli.common import EXIT_USAGE, OneLineParser
+from avoidman_ros.cli.common import EXIT_USAGE, OneLineParser, check_creatable, check_output_file
 
 PROG = "avoidman-analyze"
 
 
 def _times(text: str) -> list[float]:
+    """``--map-times``: comma-separated finite times >= 0 s."""
     try:
         values = [float(part) for part in text.split(",") if part.strip()]
     except ValueError:
         raise ValueError(f"expected comma-separated times in s, got {text!r}") from None
-    if not values or any(v < 0 for v in values):
-        raise ValueError(f"expected comma-separated times >= 0 s, got {text!r}")
+    if not values or not all(math.isfinite(v) and v >= 0.0 for v in values):
+        raise ValueError(f"expected comma-separated finite times >= 0 s, got {text!r}")
     return values
 
 
@@ -50,12 +52,6 @@ def build_parser() -> OneLineParser:
     return parser
 
 
-def _check_writable_file(parser: OneLineParser, option: str, path: str) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory) or not os.access(directory, os.W_OK):
-        parser.error(f"{option} {path}: directory {directory} does not exist or is not writable")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
@@ -66,18 +62,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ValueError as error:
             parser.error(f"--map-times: {error}")
     if arguments.map_resolution is not None and not 0.05 <= arguments.map_resolution <= 30.0:
-        parser.error(f"--map-resolution must be in [0.05, 30] deg, got {arguments.map_resolution}")
+        parser.error(f"--map-resolution: expected a step in [0.05, 30] deg, got {arguments.map_resolution:g}")
     if arguments.snapshots < 1:
-        parser.error(f"--snapshots must be >= 1, got {arguments.snapshots}")
+        parser.error(f"--snapshots: expected an integer >= 1, got {arguments.snapshots}")
     labels = None
     if arguments.labels is not None:
         labels = [label.strip() for label in arguments.labels.split(",")]
         if len(labels) != len(arguments.bags) or not all(labels) or len(set(labels)) != len(labels):
-            parser.error(f"--labels needs {len(arguments.bags)} distinct non-empty labels, got {arguments.labels!r}")
+            parser.error(f"--labels: expected {len(arguments.bags)} distinct non-empty labels (one per bag), got {arguments.labels!r}")
     if arguments.json is not None:
-        _check_writable_file(parser, "--json", arguments.json)
-    if arguments.out is not None and Path(arguments.out).exists() and not Path(arguments.out).is_dir():
-        parser.error(f"--out {arguments.out}: exists and is not a directory")
+        check_output_file(parser, "--json", arguments.json)
+    if arguments.out is not None:
+        out = Path(arguments.out)
+        if out.exists() and not out.is_dir():
+            parser.error(f"--out {arguments.out}: expected a directory, got an existing file")
+        if out.is_dir() and not os.access(out, os.W_OK | os.X_OK):
+            parser.error(f"--out {arguments.out}: expected a writable directory, got one that is not writable")
+        check_creatable(parser, "--out", out)
 
     # Imported after argument checks: a usage error needs no numpy/pinocchio start-up.
     from avoidman_ros.analysis.bag_run import RunLoadError, load_run

@@ -24,11 +24,14 @@ from avoidman_ros.core.potential import FirasPotential, ObstaclePotential
 from avoidman_ros.core.robot import TaskKind
 from avoidman_ros.core.robots import ROBOT_SPECS, list_robot_names, load_robot
 
-def parse_configuration(text: str, joint_count: int) -> np.ndarray:
-    """Parse ``v1,v2,...`` (rad) into n finite numbers.
+
+def parse_configuration(
+    text: str, joint_count: int, lower_limits_rad: np.ndarray | None = None, upper_limits_rad: np.ndarray | None = None
+) -> np.ndarray:
+    """Parse ``v1,v2,...`` (rad) into n finite numbers, within the joint limits when given.
 
     Raises:
-        ValueError: Not numbers, not finite, or the wrong count (message names which).
+        ValueError: Not numbers, not finite, the wrong count or outside a limit (message names which).
     """
     items = [item.strip() for item in text.split(",")]
     values = []
@@ -42,6 +45,12 @@ def parse_configuration(text: str, joint_count: int) -> np.ndarray:
         values.append(value)
     if len(values) != joint_count:
         raise ValueError(f"--q has {len(values)} values but the robot has {joint_count} joints")
+    if lower_limits_rad is not None and upper_limits_rad is not None:
+        for index, (value, lower, upper) in enumerate(zip(values, lower_limits_rad, upper_limits_rad), start=1):
+            if not lower <= value <= upper:
+                raise ValueError(
+                    f"--q value {index}: expected joint {index} within its limits [{lower:.4f}, {upper:.4f}] rad, got {value:g}"
+                )
     return np.array(values)
 
 
@@ -155,9 +164,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if arguments.robot is None or arguments.q is None:
         parser.error("--robot and --q are required (or --list-robots)")
     if arguments.robot not in ROBOT_SPECS:
-        parser.error(f"unknown robot '{arguments.robot}'; expected one of {', '.join(list_robot_names())}")
+        parser.error(f"--robot: unknown robot '{arguments.robot}'; expected one of {', '.join(list_robot_names())}")
     try:
-        q = parse_configuration(arguments.q, load_robot(arguments.robot).nq)
+        robot = load_robot(arguments.robot)
+        q = parse_configuration(arguments.q, robot.nq, robot.lower_limits_rad, robot.upper_limits_rad)
         report = inspect(arguments.robot, q, arguments.obstacles)
     except (ValueError, ConfigurationError) as error:
         parser.error(str(error))

@@ -28,11 +28,17 @@ from pathlib import Path
 
 import yaml
 
-from avoidman_ros.cli.common import OneLineParser, TerminalProgress
-from avoidman_ros.core.configuration import ConfigurationError
+from avoidman_ros.cli.common import (
+    OneLineParser,
+    TerminalProgress,
+    check_creatable,
+    check_output_file,
+    load_scenario_or_exit,
+    parse_positive_seconds,
+    parse_seed,
+)
 from avoidman_ros.core.controllers import CONTROLLER_MODES
 from avoidman_ros.core.metrics import format_summary
-from avoidman_ros.core.scenario import load_scenario
 from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
 
 #: Episode nodes in start order (the simulator last: it waits for the others anyway).
@@ -153,12 +159,14 @@ def build_parser() -> OneLineParser:
     parser = OneLineParser(prog="avoidman-launch", description="Run one episode through the ROS 2 node graph and record it.")
     parser.add_argument("--scenario", required=True, help="scenario name or YAML path")
     parser.add_argument("--mode", required=True, help=f"controller mode: {', '.join(CONTROLLER_MODES)}")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the GA and the camera noise (default 0)")
+    parser.add_argument("--seed", type=parse_seed, default=0, help="seed of the GA and the camera noise, 0..2147483647 (default 0)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     parser.add_argument("--bag", help="output MCAP file (default bags/<scenario>_<mode>_s<seed>_<time>.mcap)")
     parser.add_argument("--realtime", action="store_true", help="step on the wall clock at 1/h instead of lockstep")
     parser.add_argument("--json", metavar="FILE", help="write the summary (with 'bag') as one JSON object")
-    parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many wall seconds (default 3600)")
+    parser.add_argument(
+        "--timeout", type=parse_positive_seconds, default=3600.0, help="give up after this many wall seconds (default 3600)"
+    )
     return parser
 
 
@@ -239,24 +247,30 @@ def read_peak_rss_mib(pid: int) -> float | None:
     return None
 
 
+def check_bag_path(parser: OneLineParser, bag: Path) -> None:
+    """Fail (one line, status 2) unless the recorder could create ``bag``; creates nothing itself."""
+    if bag.exists():
+        kind = "directory" if bag.is_dir() else "file"
+        parser.error(f"--bag {bag}: expected a new file, got an existing {kind} (the recorder never overwrites a bag)")
+    check_creatable(parser, "--bag", bag)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     arguments = parser.parse_args(argv)
+    # Every check comes before the first side effect: a bad input creates no directory, no
+    # parameter file, no bag and no process.
     if arguments.mode not in CONTROLLER_MODES:
-        parser.error(f"unknown mode '{arguments.mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
-    if arguments.seed < 0:
-        parser.error(f"--seed must be >= 0, got {arguments.seed}")
-    try:
-        scenario = load_scenario(arguments.scenario, arguments.set)
-    except (ConfigurationError, ValueError) as error:
-        parser.error(str(error))
+        parser.error(f"--mode: unknown mode '{arguments.mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
+    if arguments.json is not None:
+        check_output_file(parser, "--json", arguments.json)
+    scenario = load_scenario_or_exit(parser, arguments.scenario, arguments.set)
     bag = Path(arguments.bag) if arguments.bag else default_bag_path(scenario.name, arguments.mode, arguments.seed)
-    if bag.exists():
-        parser.error(f"--bag {bag}: file exists (the recorder never overwrites a bag)")
-    if not bag.parent.exists():
-        bag.parent.mkdir(parents=True)
-    if arguments.json is not None and not os.access(os.path.dirname(os.path.abspath(arguments.json)), os.W_OK):
-        parser.error(f"--json {arguments.json}: directory is not writable")
+    check_bag_path(parser, bag)
+    try:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        parser.error(f"--bag {bag}: cannot create its directory ({error.strerror or error})")
 
     domain_id = run_domain_id()
     environment = node_environment(domain_id)

@@ -9,6 +9,11 @@ from typing import Any
 
 import yaml
 
+#: Largest episode seed, the range of ``--seed`` and of the nodes' ``seed`` parameter (ROS integer
+#: parameters are int64, but one range everywhere keeps ``avoidman-run`` and ``avoidman-launch``
+#: accepting the same seeds).
+MAXIMUM_SEED = 2**31 - 1
+
 
 class ConfigurationError(ValueError):
     """Invalid configuration; the message is one line: ``FILE: KEY: expected ..., got ...``."""
@@ -20,25 +25,56 @@ class ConfigurationError(ValueError):
 
 
 def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file whose top level is a mapping.
+    """Read a YAML file whose top level is a mapping (``yaml.safe_load``: plain data only).
 
     Raises:
-        ConfigurationError: Missing file, YAML syntax error, or a top level that is not a mapping.
+        ConfigurationError: Missing or unreadable file, text that is not UTF-8, YAML syntax error,
+            a key given twice in one mapping, or a top level that is not a mapping.
     """
     source = str(path)
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as error:
-        raise ConfigurationError(source, "<file>", f"cannot read ({error.strerror})") from None
+        reason = error.strerror or type(error).__name__
+        raise ConfigurationError(source, "<file>", f"cannot read ({reason}); expected a readable YAML file") from None
+    except UnicodeDecodeError as error:
+        raise ConfigurationError(
+            source, "<file>", f"expected UTF-8 text, got byte 0x{error.object[error.start]:02x} at offset {error.start}"
+        ) from None
     try:
+        # Composing builds syntax nodes only (no Python objects), so it is as safe as safe_load;
+        # it is needed because safe_load keeps the last of two equal keys without a word.
+        _reject_duplicate_keys(source, yaml.compose(text, Loader=yaml.SafeLoader), "")
         document = yaml.safe_load(text)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "<file>"
-        raise ConfigurationError(source, where, f"invalid YAML ({getattr(error, 'problem', error)})") from None
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "<file>"
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ConfigurationError(source, where, f"expected plain YAML data (mappings, lists, scalars), got: {problem}") from None
     if not isinstance(document, dict):
         raise ConfigurationError(source, "<top level>", f"expected a mapping, got {type(document).__name__}")
     return document
+
+
+def _reject_duplicate_keys(source: str, node: yaml.Node | None, prefix: str) -> None:
+    """Fail on a mapping that repeats a key (a typo'd copy would silently replace the first)."""
+    if isinstance(node, yaml.MappingNode):
+        first_lines: dict[str, int] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                continue
+            key = key_node.value
+            path = f"{prefix}.{key}" if prefix else key
+            line = key_node.start_mark.line + 1
+            if key in first_lines:
+                raise ConfigurationError(
+                    source, path, f"expected each key once per mapping, got it again on line {line} (first on line {first_lines[key]})"
+                )
+            first_lines[key] = line
+            _reject_duplicate_keys(source, value_node, path)
+    elif isinstance(node, yaml.SequenceNode):
+        for index, item in enumerate(node.value):
+            _reject_duplicate_keys(source, item, f"{prefix}[{index}]")
 
 
 class Section:
@@ -93,7 +129,7 @@ class Section:
         """A finite real number within bounds."""
         value = self._get(name, _REQUIRED if default is None else default)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(name, f"expected a finite number, got {value!r}")
+            raise self.error(name, f"expected a finite number, got {value!r}{_number_text_hint(value)}")
         value = float(value)
         if minimum is not None and (value < minimum or (exclusive_minimum and value == minimum)):
             relation = ">" if exclusive_minimum else ">="
@@ -153,6 +189,17 @@ class Section:
         if not isinstance(value, list):
             raise self.error(name, f"expected a list, got {value!r}")
         return [Section(item, self.source, f"{self.key(name)}[{index}]") for index, item in enumerate(value)]
+
+
+def _number_text_hint(value: Any) -> str:
+    """Why a number-looking string is text: YAML 1.1 needs a dot in a float (``1e9`` is a string)."""
+    if not isinstance(value, str):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    return " (YAML reads it as text; write it with a decimal point, e.g. 1.0e9)"
 
 
 _REQUIRED = object()

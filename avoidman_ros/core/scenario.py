@@ -43,6 +43,12 @@ MODE_NAMES: tuple[str, ...] = CONTROLLER_MODES
 #: approach-vector difference for the PA10); IK solutions are exact to rounding.
 INITIAL_TARGET_TOLERANCE = 1e-6
 
+#: Slack on the workspace radii of the reachability check, m (IK solutions are exact to rounding).
+REACH_TOLERANCE_M = 1e-9
+
+#: The reachability check samples the path at least this many times besides every simulation step.
+MINIMUM_REACH_SAMPLES = 201
+
 TOP_LEVEL_KEYS = (
     "name",
     "description",
@@ -282,7 +288,9 @@ def _resolve_scenario_path(name_or_path: str | Path) -> Path:
     candidate = directory / f"{text}.yaml"
     if not candidate.is_file():
         names = ", ".join(list_scenario_names()) or "none"
-        raise ConfigurationError(text, "<name>", f"expected a scenario name ({names}) or a YAML path, got {text!r}")
+        raise ConfigurationError(
+            str(directory), "scenario", f"expected a scenario name ({names}) or a path to a .yaml file, got {text!r}"
+        )
     return candidate
 
 
@@ -425,6 +433,14 @@ def parse_scenario(raw: Mapping[str, Any], source: str, default_name: str = "sce
             "duration_s", default=trajectory.duration_s, minimum=0.0, exclusive_minimum=True
         ),
     )
+    if simulation.step_s > simulation.duration_s:
+        # An episode shorter than one step has no steps and so no summary to give.
+        raise simulation_section.error(
+            "step_s",
+            f"expected a step no longer than simulation.duration_s = {simulation.duration_s:g} s, "
+            f"got {simulation.step_s:g} s",
+        )
+    _check_trajectory_reachable(top.section("trajectory"), robot, trajectory, simulation.step_s)
 
     controller_section = top.section("controller", default={})
     controller = _parse_controller(controller_section, robot.nq, defaults=None)
@@ -561,6 +577,52 @@ def _parse_trajectory(section: Section, robot: Robot) -> HandTrajectory:
                 f"got |z| up to {np.max(np.abs(z)):.3g} m",
             )
     return trajectory
+
+
+def _check_trajectory_reachable(section: Section, robot: Robot, trajectory: HandTrajectory, step_s: float) -> None:
+    """Fail where the hand path leaves the arm's workspace (joint limits aside).
+
+    Planar arms: the hand must lie in the annulus between ``max(0, 2 L_max − ΣL)`` and ``ΣL``
+    around the base. PA10: the wrist centre (the target less the tool along the approach) must
+    be within the shoulder's reach, which is the arm-angle IK's own test (``compute_elbow_circle``).
+    The path is sampled at every simulation step, and at least :data:`MINIMUM_REACH_SAMPLES` times.
+
+    Raises:
+        ConfigurationError: Keyed by the first unreachable segment, with the time, the point and the reach.
+    """
+    sample_count = max(MINIMUM_REACH_SAMPLES, int(np.ceil(trajectory.duration_s / step_s)) + 1)
+    times = np.concatenate([np.linspace(0.0, trajectory.duration_s, sample_count), trajectory.end_times_s])
+    targets = trajectory.compute_targets(times)
+    if robot.task_kind is TaskKind.PLANAR_POSITION:
+        # PlanarRedundancy puts the base at the origin; the annulus ignores joint limits.
+        lengths = np.asarray(robot.link_lengths_m, dtype=float)
+        outer_m = float(lengths.sum())
+        inner_m = max(0.0, float(2.0 * lengths.max() - lengths.sum()))
+        distances = np.linalg.norm(targets.position_m[:, :2], axis=1)
+        unreachable = (distances > outer_m + REACH_TOLERANCE_M) | (distances < inner_m - REACH_TOLERANCE_M)
+        reach = f"{inner_m:.3g} m to {outer_m:.3g} m from the base"
+        measured = distances
+    else:
+        redundancy = build_redundancy(robot)
+        *_, reachable = redundancy.compute_elbow_circle((targets.position_m, targets.approach))
+        unreachable = ~np.asarray(reachable, dtype=bool)
+        shoulder_m = np.asarray(redundancy.shoulder_m)
+        wrists = targets.position_m - redundancy.wrist_to_tcp_m * targets.approach
+        measured = np.linalg.norm(wrists - shoulder_m, axis=1)
+        upper_m, fore_m = redundancy.upper_arm_m, redundancy.forearm_m
+        reach = f"a wrist centre {abs(upper_m - fore_m):.3g} m to {upper_m + fore_m:.3g} m from the shoulder"
+    if not np.any(unreachable):
+        return
+    first = int(np.flatnonzero(unreachable)[np.argmin(times[unreachable])])
+    time_s = float(times[first])
+    segment = trajectory.compute_segment_index(time_s)
+    point = np.round(targets.position_m[first], 4).tolist()
+    raise ConfigurationError(
+        section.source,
+        f"{section.key('segments')}[{segment}]",
+        f"expected a path the {robot.name} can reach ({reach}), "
+        f"got {point} at t = {time_s:.3g} s ({measured[first]:.3g} m)",
+    )
 
 
 def _parse_world(section: Section) -> World:

@@ -10,19 +10,24 @@ by re-publishing its cached answer instead of computing again, so a re-send neve
 
 from __future__ import annotations
 
+import os
+import re
 import sys
+import tempfile
 from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 
-from avoidman_ros.core.configuration import ConfigurationError
+from avoidman_ros.core.configuration import MAXIMUM_SEED, ConfigurationError, load_yaml_mapping
 from avoidman_ros.core.scenario import Scenario, load_scenario
 
 # Topic names (README "Topics" documents each with type, QoS, publisher and subscribers).
@@ -71,6 +76,102 @@ class NodeConfigurationError(ValueError):
     """A node parameter is invalid; the message names it."""
 
 
+_TYPE_NAMES = {
+    "BOOL": "true or false",
+    "INTEGER": "an integer",
+    "DOUBLE": "a floating-point number",
+    "STRING": "a string",
+    "BYTE_ARRAY": "a list of bytes",
+    "BOOL_ARRAY": "a list of booleans",
+    "INTEGER_ARRAY": "a list of integers",
+    "DOUBLE_ARRAY": "a list of floating-point numbers",
+    "STRING_ARRAY": "a list of strings",
+}
+
+
+def describe_parameter_exception(error: ParameterException) -> str:
+    """One line ``parameter 'NAME': expected ..., got ...`` from rclpy's declare-time exceptions.
+
+    rclpy keeps name, value and the descriptor's verdict only in the message text, so it is
+    parsed; a message of another shape is passed on as it is (still one line).
+    """
+    text = " ".join(str(error).split())
+    wrong_type = re.match(r"Trying to set parameter '(.+?)' to '(.*)' of type '(\w+)', expecting type '(\w+)'", text)
+    if wrong_type:
+        name, value, given, expected = wrong_type.groups()
+        return f"parameter '{name}': expected {_TYPE_NAMES.get(expected, expected)}, got {value!r} ({_TYPE_NAMES.get(given, given)})"
+    out_of_range = re.match(
+        r"Invalid parameter value \((.*)\) for parameter\. Reason: Parameter (\S+) out of range\. Min: (\S+), Max: (\S+),", text
+    )
+    if out_of_range:
+        value, name, low, high = out_of_range.groups()
+        return f"parameter '{name}': expected a value in [{low}, {high}], got {value}"
+    return text
+
+
+def check_parameter_files(arguments: list[str]) -> None:
+    """Read every ``--params-file`` of ``arguments`` the way scenario files are read.
+
+    rcl would reject a missing or malformed file too, but with a message naming C sources;
+    this one names the file, the line and what was expected.
+
+    Raises:
+        NodeConfigurationError: A file is missing, unreadable, not YAML or not a mapping.
+    """
+    for index, argument in enumerate(arguments[:-1]):
+        if argument == "--params-file":
+            try:
+                load_yaml_mapping(arguments[index + 1])
+            except ConfigurationError as error:
+                raise NodeConfigurationError(f"--params-file {error}") from None
+
+
+def describe_ros_arguments_error(error: Exception) -> str:
+    """One line from rcl's argument-parsing error, without rcl's source locations."""
+    text = " ".join(str(error).split()).removeprefix("failed to initialize rcl: ")
+    text = re.sub(r", at \S+:\d+", "", text)
+    return f"invalid ROS arguments: {text}; expected --ros-args -p NAME:=VALUE ... or --params-file FILE"
+
+
+def init_rclpy_quietly(args: list[str] | None) -> None:
+    """``rclpy.init``, holding back what rcl prints to stderr (fd 2) unless init succeeds.
+
+    On an unparsable ``-p`` rule rcl logs its own "Failed to parse global arguments" line before
+    raising; the caller's one-line error already says it all.
+
+    Raises:
+        RCLError: As ``rclpy.init``.
+    """
+    sys.stderr.flush()
+    saved_descriptor = os.dup(2)
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            rclpy.init(args=args)
+        finally:
+            os.dup2(saved_descriptor, 2)
+            os.close(saved_descriptor)
+        captured.seek(0)
+        sys.stderr.write(captured.read().decode(errors="replace"))
+
+
+def check_declared_parameters(node: Node) -> None:
+    """Fail on a parameter given to the node (``-p`` or a params file) that it does not declare.
+
+    rclpy ignores such overrides, so a misspelt name would silently leave the default in force.
+    rclpy has no public accessor for the overrides; without ``_parameter_overrides`` the check
+    passes.
+
+    Raises:
+        NodeConfigurationError: Naming the first unknown parameter and the declared ones.
+    """
+    given = getattr(node, "_parameter_overrides", {})
+    unknown = sorted(name for name in given if not node.has_parameter(name))
+    if unknown:
+        declared = ", ".join(sorted(node.list_parameters([], 0).names))
+        raise NodeConfigurationError(f"parameter '{unknown[0]}': unknown parameter; expected one of {declared}")
+
+
 class ScenarioParameters:
     """The parameters every episode node shares, declared on a node and the scenario they select.
 
@@ -84,7 +185,7 @@ class ScenarioParameters:
         node.declare_parameter("scenario", "", descriptor("scenario name or YAML path", ParameterType.PARAMETER_STRING))
         node.declare_parameter("mode", "multi_preview", descriptor("controller mode", ParameterType.PARAMETER_STRING))
         node.declare_parameter(
-            "seed", 0, descriptor("seed of the GA and the camera noise", ParameterType.PARAMETER_INTEGER, integer_range=(0, 2**31 - 1))
+            "seed", 0, descriptor("seed of the GA and the camera noise", ParameterType.PARAMETER_INTEGER, integer_range=(0, MAXIMUM_SEED))
         )
         node.declare_parameter(
             "overrides", [""], descriptor("scenario overrides key=value (as avoidman-run --set)", ParameterType.PARAMETER_STRING_ARRAY)
@@ -183,13 +284,26 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spi
         spin: Custom spin loop (default ``rclpy.spin``).
 
     Returns:
-        Exit status: 0, or 2 for invalid parameters (one line on stderr).
+        Exit status: 0, or 2 for invalid arguments or parameters (one line on stderr).
     """
-    rclpy.init(args=args)
     try:
-        node = factory()
+        check_parameter_files(sys.argv if args is None else args)
+        init_rclpy_quietly(args)
     except NodeConfigurationError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
+        return 2
+    except rclpy_implementation.RCLError as error:
+        print(f"{name}: error: {describe_ros_arguments_error(error)}", file=sys.stderr)
+        return 2
+    node = None
+    try:
+        node = factory()
+        check_declared_parameters(node)
+    except (NodeConfigurationError, ParameterException) as error:
+        message = describe_parameter_exception(error) if isinstance(error, ParameterException) else str(error)
+        print(f"{name}: error: {message}", file=sys.stderr)
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
         return 2
     try:
