@@ -94,6 +94,72 @@ def test_wrap_into_limits_picks_representative_closest_to_anchor():
 # -- planar arm -------------------------------------------------------------------------------------
 
 
+def numpy_finalise(q_raw, reachable, lower, upper, q_reference):
+    """The placeholder rule of IKSolution written with the numpy wrap_into_limits (reference)."""
+    with np.errstate(invalid="ignore"):  # inf − inf of the non-finite rows
+        wrapped, inside = wrap_into_limits(q_raw, lower, upper, anchor=q_reference)
+    placeholder = np.zeros_like(q_raw) if q_reference is None else np.broadcast_to(q_reference, q_raw.shape)
+    reachable = reachable & np.all(np.isfinite(wrapped), axis=-1)
+    return np.where(reachable[:, None], wrapped, placeholder), reachable & np.all(inside, axis=-1), reachable
+
+
+@pytest.mark.parametrize("reference", ["none", "shared", "per_row"])
+def test_compiled_finalise_equals_wrap_into_limits_bit_for_bit(reference):
+    rng = np.random.default_rng(5)
+    batch, n = 300, 7
+    lower = -np.deg2rad([177.0, 94.0, 174.0, 137.0, 255.0, 165.0, 255.0])
+    upper = -lower
+    q_raw = rng.uniform(-12.0, 12.0, size=(batch, n))
+    # Limits, ±π, exact multiples of 2π away from the limits, non-finite values.
+    q_raw[0] = upper
+    q_raw[1] = lower - 2 * np.pi
+    q_raw[2] = np.pi
+    q_raw[3, 0], q_raw[4, 1], q_raw[5, 2] = np.nan, np.inf, -np.inf
+    q_raw[6] = upper + 1e-13  # inside the tolerance
+    reachable = rng.random(batch) < 0.9
+    q_reference = {"none": None, "shared": rng.uniform(-3, 3, n), "per_row": rng.uniform(-3, 3, (batch, n))}[reference]
+    if reference == "per_row":
+        q_reference[7, 3] = np.nan  # argmin's first-NaN rule
+    ik = Pa10ArmAngleIK(lower_limits_rad=lower, upper_limits_rad=upper)
+    solution = ik._finalise(q_raw, reachable, q_reference)
+    configurations, feasible, reachable_expected = numpy_finalise(q_raw, reachable, lower, upper, q_reference)
+    np.testing.assert_array_equal(solution.configurations, configurations)
+    np.testing.assert_array_equal(solution.feasible, feasible)
+    np.testing.assert_array_equal(solution.reachable, reachable_expected)
+
+
+def test_compiled_planar_ik_equals_the_closed_form_row_by_row():
+    """Each row against the 2-link closed form written with math (rounding-level agreement)."""
+    import math
+
+    lengths = np.array([0.7, 0.5, 0.6, 0.4])
+    ik = PlanarRedundancy(lengths)
+    rng = np.random.default_rng(6)
+    parameters = rng.uniform(-np.pi, np.pi, size=(200, 2))
+    branches = rng.integers(0, 2, size=200)
+    targets = rng.uniform(-1.5, 1.5, size=(200, 2))
+    q_reference = rng.uniform(-np.pi, np.pi, size=4)
+    solution = ik.compute_configurations(targets, parameters, branches, q_reference)
+    for row in range(200):
+        p1 = parameters[row, 0]
+        p2 = p1 + parameters[row, 1]
+        rx = targets[row, 0] - (0.7 * math.cos(p1) + 0.5 * math.cos(p2))
+        ry = targets[row, 1] - (0.7 * math.sin(p1) + 0.5 * math.sin(p2))
+        cosine = (rx * rx + ry * ry - 0.6**2 - 0.4**2) / (2 * 0.6 * 0.4)
+        assert solution.reachable[row] == (abs(cosine) <= 1.0 + 1e-9)
+        if not solution.reachable[row]:
+            np.testing.assert_array_equal(solution.configurations[row], q_reference)
+            continue
+        q4 = (1.0 if branches[row] == 0 else -1.0) * math.acos(max(-1.0, min(1.0, cosine)))
+        q3 = math.atan2(ry, rx) - math.atan2(0.4 * math.sin(q4), 0.6 + 0.4 * math.cos(q4)) - p2
+        expected = np.array([parameters[row, 0], parameters[row, 1], q3, q4])
+        np.testing.assert_allclose(wrap_to_pi(solution.configurations[row] - expected), 0.0, atol=1e-12)
+    # One target for all rows gives the same rows as the target repeated.
+    shared = ik.compute_configurations(targets[0], parameters, branches, q_reference)
+    repeated = ik.compute_configurations(np.repeat(targets[:1], 200, axis=0), parameters, branches, q_reference)
+    np.testing.assert_array_equal(shared.configurations, repeated.configurations)
+
+
 def test_planar_fig5_forward_kinematics():
     hand = planar_fk(np.full(4, 0.25), FIG5_CONFIGURATION)[0]
     np.testing.assert_allclose(hand, [0.600, 0.300], atol=1e-3)

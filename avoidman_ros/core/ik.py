@@ -29,6 +29,7 @@ from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.robot import Robot, TaskKind
 
 ArrayLike = Union[np.ndarray, Sequence[float], float]
@@ -115,6 +116,166 @@ def wrap_into_limits(
     chosen = np.take_along_axis(candidates, best[..., None], axis=-1)[..., 0]
     any_inside = inside.any(axis=-1)
     return np.where(any_inside, chosen, q), any_inside
+
+
+
+# ==============================================================================================
+# Compiled kernels (core/compiled.py). The transcendental functions (arccos, arctan2) and the
+# matrix products stay in numpy: numpy's SIMD arccos / arctan2 and BLAS's fused multiply-adds do
+# not round as the scalar libm calls and products of a kernel do, and the planner's results must
+# stay bit for bit the same. The kernels take the elementwise arithmetic and the 2π wrapping,
+# which are exact replicas of the numpy expressions.
+# ==============================================================================================
+
+
+@kernel
+def _wrap_angle_to_pi(angle: float) -> float:
+    """:func:`wrap_to_pi` of one angle (same operations: mod 2π after +π, then −π; −π → +π)."""
+    shifted = angle + np.pi
+    # The modulo is the identity on (0, 2π): skip the costly fmod there.
+    if not (shifted > 0.0 and shifted < TWO_PI):
+        shifted = shifted % TWO_PI
+    wrapped = shifted - np.pi
+    return np.pi if wrapped == -np.pi else wrapped
+
+
+@kernel
+def _finalise_configurations(
+    q_raw: np.ndarray,
+    reachable: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_reference: np.ndarray,
+    has_reference: bool,
+    tolerance: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`RedundancyParametrization._finalise` (with :func:`wrap_into_limits`) in one pass.
+
+    Args:
+        q_raw: ``(B, n)`` raw joint angles, rad.
+        reachable: ``(B,)`` bool, a geometric solution exists.
+        lower, upper: ``(n,)`` joint limits, rad.
+        q_reference: ``(B, n)`` or ``(1, n)`` (shared) wrapping anchor and placeholder (ignored
+            without ``has_reference``: the anchor is then q_raw itself and the placeholder zeros).
+        has_reference: Whether ``q_reference`` is given.
+        tolerance: Slack on the limits, rad.
+
+    Returns:
+        Tuple ``(configurations (B, n), feasible (B,), reachable (B,))`` as in :class:`IKSolution`.
+    """
+    batch, n = q_raw.shape
+    span = np.max(upper - lower) if n else 0.0
+    k_max = int(np.ceil(span / (2.0 * TWO_PI))) + 1
+    configurations = np.empty((batch, n))
+    feasible = np.empty(batch, dtype=np.bool_)
+    reachable_out = np.empty(batch, dtype=np.bool_)
+    wrapped = np.empty(n)
+    shared = q_reference.shape[0] == 1
+    for row in range(batch):
+        reference_row = 0 if shared else row
+        all_inside = True
+        all_finite = True
+        for joint in range(n):
+            q = q_raw[row, joint]
+            anchor = q_reference[reference_row, joint] if has_reference else q
+            low, high = lower[joint] - tolerance, upper[joint] + tolerance
+            # Representative nearest the window centre, then the shifts around it (as numpy).
+            centre = 0.5 * (lower[joint] + upper[joint])
+            base = q - TWO_PI * np.rint((q - centre) / TWO_PI)
+            any_inside = False
+            best_distance = 0.0
+            best_candidate = q
+            for k in range(-k_max, k_max + 1):
+                candidate = base + TWO_PI * float(k)
+                inside = candidate >= low and candidate <= high
+                any_inside = any_inside or inside
+                distance = abs(candidate - anchor) if inside else np.inf
+                # np.argmin's choice: the first minimum, or the first NaN.
+                if k == -k_max or (not np.isnan(best_distance) and (np.isnan(distance) or distance < best_distance)):
+                    best_distance, best_candidate = distance, candidate
+            wrapped[joint] = best_candidate if any_inside else q
+            all_inside = all_inside and any_inside
+            all_finite = all_finite and np.isfinite(wrapped[joint])
+        row_reachable = reachable[row] and all_finite
+        for joint in range(n):
+            if row_reachable:
+                configurations[row, joint] = wrapped[joint]
+            else:
+                configurations[row, joint] = q_reference[reference_row, joint] if has_reference else 0.0
+        reachable_out[row] = row_reachable
+        feasible[row] = row_reachable and all_inside
+    return configurations, feasible, reachable_out
+
+
+@kernel
+def _cumulative_angles(parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute link angles :math:`\\phi_k = \\sum_{j \\le k} q_j` (as np.cumsum) and the last one (0 if none)."""
+    batch, d = parameters.shape
+    phi = np.empty((batch, d))
+    phi_last = np.zeros(batch)
+    for row in range(batch):
+        total = 0.0
+        for k in range(d):
+            total = parameters[row, k] if k == 0 else total + parameters[row, k]
+            phi[row, k] = total
+        if d:
+            phi_last[row] = total
+    return phi, phi_last
+
+
+@kernel
+def _planar_elbow_cosine(
+    target: np.ndarray,
+    base_x: np.ndarray,
+    base_y: np.ndarray,
+    branches: np.ndarray,
+    squared_a: float,
+    squared_b: float,
+    denominator: float,
+    reach_limit: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """First half of :meth:`PlanarRedundancy.compute_configurations`, up to arccos.
+
+    ``target`` is ``(B, 2)``, or ``(1, 2)`` for one target shared by all rows.
+
+    Returns:
+        Tuple ``(r (B, 2) from P_{n−2} to the target, cos q_n clipped to [−1, 1] (B,), reachable
+        (B,), sign of q_n (B,))``.
+    """
+    batch = base_x.shape[0]
+    r = np.empty((batch, 2))
+    cosine = np.empty(batch)
+    reachable = np.empty(batch, dtype=np.bool_)
+    sign = np.empty(batch)
+    shared = target.shape[0] == 1
+    for row in range(batch):
+        target_row = 0 if shared else row
+        rx = target[target_row, 0] - base_x[row]
+        ry = target[target_row, 1] - base_y[row]
+        r[row, 0], r[row, 1] = rx, ry
+        value = (rx * rx + ry * ry - squared_a - squared_b) / denominator
+        reachable[row] = abs(value) <= reach_limit  # False for NaN too
+        # np.clip(np.nan_to_num(value), −1, 1): NaN → 0, ±inf → ±1.
+        if np.isnan(value):
+            value = 0.0
+        cosine[row] = -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+        sign[row] = 1.0 if branches[row] == 0 else -1.0
+    return r, cosine, reachable, sign
+
+
+@kernel
+def _planar_configurations(
+    parameters: np.ndarray, phi_last: np.ndarray, q_n: np.ndarray, angle_r: np.ndarray, angle_elbow: np.ndarray
+) -> np.ndarray:
+    """Raw planar configurations: parameters, :math:`q_{n-1} = \\phi_{n-1} - \\phi_{n-2}` wrapped, q_n."""
+    batch, d = parameters.shape
+    q_raw = np.empty((batch, d + 2))
+    for row in range(batch):
+        for k in range(d):
+            q_raw[row, k] = parameters[row, k]
+        q_raw[row, d] = _wrap_angle_to_pi(angle_r[row] - angle_elbow[row] - phi_last[row])
+        q_raw[row, d + 1] = q_n[row]
+    return q_raw
 
 
 class RedundancyParametrization(abc.ABC):
@@ -251,8 +412,10 @@ class RedundancyParametrization(abc.ABC):
         return parameters
 
     def _as_branch_batch(self, branches: ArrayLike, batch: int) -> np.ndarray:
-        branches = np.broadcast_to(np.asarray(branches, dtype=int), (batch,))
-        if np.any((branches < 0) | (branches >= self.branch_count)):
+        branches = np.asarray(branches, dtype=int)
+        if branches.shape != (batch,):
+            branches = np.broadcast_to(branches, (batch,))
+        if batch and (branches.min() < 0 or branches.max() >= self.branch_count):
             raise ValueError(f"branch indices must be in 0..{self.branch_count - 1}")
         return branches
 
@@ -269,19 +432,30 @@ class RedundancyParametrization(abc.ABC):
         reachable: np.ndarray,
         q_reference: Optional[np.ndarray],
     ) -> IKSolution:
-        """Wrap into the limits, check them, and replace unreachable rows by the placeholder."""
-        q_wrapped, inside = wrap_into_limits(
-            q_raw, self.lower_limits_rad, self.upper_limits_rad, anchor=q_reference
+        """Wrap into the limits, check them, and replace unreachable rows by the placeholder.
+
+        :func:`wrap_into_limits` and the placeholder rule in one compiled pass
+        (:func:`_finalise_configurations`).
+        """
+        q_raw = np.ascontiguousarray(q_raw, dtype=float)
+        has_reference = q_reference is not None
+        reference = q_raw
+        if has_reference:
+            # A reference broadcast from one row is passed as that row (no B × n copy).
+            reference = np.asarray(q_reference, dtype=float)
+            if reference.ndim == 2 and reference.shape[0] > 1 and reference.strides[0] == 0:
+                reference = reference[:1]
+            reference = np.ascontiguousarray(reference.reshape(-1, self.nq))
+        configurations, feasible, reachable = _finalise_configurations(
+            q_raw,
+            np.ascontiguousarray(reachable, dtype=bool),
+            self.lower_limits_rad,
+            self.upper_limits_rad,
+            reference,
+            has_reference,
+            LIMIT_TOLERANCE_RAD,
         )
-        placeholder = np.zeros_like(q_raw) if q_reference is None else q_reference
-        reachable = reachable & np.all(np.isfinite(q_wrapped), axis=-1)
-        configurations = np.where(reachable[:, None], q_wrapped, placeholder)
-        feasible = reachable & np.all(inside, axis=-1)
-        return IKSolution(
-            configurations=np.ascontiguousarray(configurations, dtype=float),
-            feasible=feasible,
-            reachable=reachable,
-        )
+        return IKSolution(configurations=configurations, feasible=feasible, reachable=reachable)
 
 
 def _validate_limits(
@@ -379,34 +553,38 @@ class PlanarRedundancy(RedundancyParametrization):
         Returns:
             The batched :class:`IKSolution`.
         """
-        parameters = self._as_parameter_batch(parameters)
+        parameters = np.ascontiguousarray(self._as_parameter_batch(parameters))
         batch = parameters.shape[0]
-        target = np.broadcast_to(np.asarray(target, dtype=float), (batch, 2))
+        target = np.asarray(target, dtype=float)
+        if target.shape not in ((2,), (batch, 2)):
+            target = np.broadcast_to(target, (batch, 2))  # raises on a wrong shape
         branches = self._as_branch_batch(branches, batch)
-        q_reference = self._as_reference_batch(q_reference, batch)
+        if q_reference is not None:
+            q_reference = np.asarray(q_reference, dtype=float)
+            if q_reference.shape not in ((self.nq,), (batch, self.nq)):
+                q_reference = self._as_reference_batch(q_reference, batch)  # raises on a wrong shape
         lengths = self.link_lengths_m
 
-        # Tip of link n−2 from the parameters (cumulative angle sums).
-        phi = np.cumsum(parameters, axis=-1)  # (B, n−2)
-        phi_last = phi[:, -1] if self.parameter_dimension else np.zeros(batch)
-        base_point = np.stack(
-            [np.cos(phi) @ lengths[:-2], np.sin(phi) @ lengths[:-2]], axis=-1
-        )  # (B, 2)
+        # Tip of link n−2 from the parameters (cumulative angle sums). The products stay numpy
+        # (BLAS) calls, and so do arccos and arctan2, see the compiled-kernels note above.
+        phi, phi_last = _cumulative_angles(parameters)  # (B, n−2), (B,)
+        base_x, base_y = np.cos(phi) @ lengths[:-2], np.sin(phi) @ lengths[:-2]
 
         # 2-link IK of the last two links towards the target.
         length_a, length_b = lengths[-2], lengths[-1]
-        r = target - base_point
-        cos_qn = (np.sum(r * r, axis=-1) - length_a**2 - length_b**2) / (2.0 * length_a * length_b)
-        reachable = np.abs(cos_qn) <= 1.0 + self.reach_tolerance  # False for NaN too
-        cos_qn = np.clip(np.nan_to_num(cos_qn), -1.0, 1.0)
-        sign = np.where(branches == 0, 1.0, -1.0)
-        q_n = sign * np.arccos(cos_qn)
-        phi_a = np.arctan2(r[:, 1], r[:, 0]) - np.arctan2(
-            length_b * np.sin(q_n), length_a + length_b * np.cos(q_n)
+        r, cos_qn, reachable, sign = _planar_elbow_cosine(
+            np.ascontiguousarray(target.reshape(-1, 2)),
+            base_x,
+            base_y,
+            np.ascontiguousarray(branches, dtype=np.int64),
+            length_a**2,
+            length_b**2,
+            2.0 * length_a * length_b,
+            1.0 + self.reach_tolerance,
         )
-        q_a = wrap_to_pi(phi_a - phi_last)
-
-        q_raw = np.concatenate([parameters, q_a[:, None], q_n[:, None]], axis=-1)
+        q_n = sign * np.arccos(cos_qn)
+        angle_elbow = np.arctan2(length_b * np.sin(q_n), length_a + length_b * np.cos(q_n))
+        q_raw = _planar_configurations(parameters, phi_last, q_n, np.arctan2(r[:, 1], r[:, 0]), angle_elbow)
         return self._finalise(q_raw, reachable, q_reference)
 
     def compute_parameters(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
