@@ -640,15 +640,12 @@ def _rz_rx(angle: np.ndarray, alpha: float) -> np.ndarray:
     r"""Batched :math:`R_z(q) R_x(\alpha)`, ``(B, 3, 3)``: the rotation of one DH frame."""
     c, s = np.cos(angle), np.sin(angle)
     ca, sa = np.cos(alpha), np.sin(alpha)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    return np.stack(
-        [
-            np.stack([c, -s * ca, s * sa], axis=-1),
-            np.stack([s, c * ca, -c * sa], axis=-1),
-            np.stack([zero, sa * one, ca * one], axis=-1),
-        ],
-        axis=-2,
-    )
+    # Filled in place: nine nested np.stack calls cost more than the arithmetic.
+    rotation = np.empty(np.shape(c) + (3, 3))
+    rotation[..., 0, 0], rotation[..., 0, 1], rotation[..., 0, 2] = c, -s * ca, s * sa
+    rotation[..., 1, 0], rotation[..., 1, 1], rotation[..., 1, 2] = s, c * ca, -c * sa
+    rotation[..., 2, 0], rotation[..., 2, 1], rotation[..., 2, 2] = 0.0, sa, ca
+    return rotation
 
 
 def _solve_spherical_pair(

@@ -345,18 +345,10 @@ def _breed_offspring(
     noise: np.ndarray,
     jump_draws: np.ndarray,
     shifts: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    width: np.ndarray,
+    bounds: np.ndarray,
     periodic: bool,
     branch_count: int,
-    blend_low: float,
-    blend_range: float,
-    crossover_rate: float,
-    mutation_rate: float,
-    mating_radius: float,
-    mutation_sigma: np.ndarray,
-    branch_mutation_rate: float,
+    constants: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Offspring of one generation from pre-drawn random numbers (see ``_breed``).
 
@@ -370,19 +362,22 @@ def _breed_offspring(
         noise: ``(C, d)`` standard normal draws.
         jump_draws: ``(C,)`` uniform draws of the branch jump (empty if one branch).
         shifts: ``(C,)`` int64 branch shifts 1..branch_count−1 (empty if one branch).
-        lower, upper, width: ``(d,)`` bounds and their difference.
+        bounds: ``(4, d)`` lower bounds, upper bounds, their difference (the width) and the
+            mutation standard deviation (mutation_scale × width), parameter units.
         periodic: Parameters wrap.
         branch_count: Number of branches.
-        blend_low, blend_range: BLX-α interval start −α and length (1 + α) − (−α).
-        crossover_rate, mutation_rate, branch_mutation_rate: Probabilities.
-        mating_radius: Mating restriction distance, parameter units.
-        mutation_sigma: ``(d,)`` mutation standard deviation, parameter units.
+        constants: ``(6,)`` BLX-α interval start −α and length (1 + α) − (−α), crossover rate,
+            mutation rate, mating radius (parameter units), branch mutation rate.
 
     Returns:
         Tuple ``(children (C, d), child_branches (C,) int64)``.
     """
     offspring_count = contenders.shape[1]
     d = parameters.shape[1]
+    lower, upper, width, mutation_sigma = bounds[0], bounds[1], bounds[2], bounds[3]
+    blend_low, blend_range, crossover_rate, mutation_rate, mating_radius, branch_mutation_rate = (
+        constants[0], constants[1], constants[2], constants[3], constants[4], constants[5]
+    )
     children = np.empty((offspring_count, d))
     child_branches = np.empty(offspring_count, dtype=np.int64)
     difference = np.empty(d)
@@ -429,6 +424,51 @@ def _breed_offspring(
             child_branches[child] = (child_branches[child] + shifts[child]) % branch_count
     return children, child_branches
 
+
+
+@kernel
+def _inject_rows(
+    parameters: np.ndarray,
+    branches: np.ndarray,
+    keep_priority: np.ndarray,
+    new_parameters: np.ndarray,
+    new_branches: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    width: np.ndarray,
+    periodic: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`OneStepGeneticAlgorithm.inject` on copies of the population.
+
+    The slots are those of lowest ``keep_priority``, among equals the last slots first (as
+    ``np.lexsort((-arange(P), keep_priority))``); ``keep_priority`` is set to +inf there, in place.
+
+    Returns:
+        Tuple ``(parameters (P, d), branches (P,), slots (k,) int64)``.
+    """
+    size = keep_priority.shape[0]
+    order = np.empty(size, dtype=np.int64)
+    for position in range(size):
+        order[position] = size - 1 - position
+    # Stable insertion sort by priority, from the last slot to the first.
+    for position in range(1, size):
+        index = order[position]
+        cursor = position
+        while cursor > 0 and keep_priority[index] < keep_priority[order[cursor - 1]]:
+            order[cursor] = order[cursor - 1]
+            cursor -= 1
+        order[cursor] = index
+    count = new_parameters.shape[0]
+    slots = order[:count].copy()
+    parameters = parameters.copy()
+    branches = branches.copy()
+    for row in range(count):
+        slot = slots[row]
+        for k in range(parameters.shape[1]):
+            parameters[slot, k] = _bound_value(new_parameters[row, k], lower[k], upper[k], width[k], periodic)
+        branches[slot] = new_branches[row]
+        keep_priority[slot] = np.inf
+    return parameters, branches, slots
 
 
 # ==============================================================================================
@@ -643,6 +683,20 @@ class OneStepGeneticAlgorithm:
         self.periodic = bool(periodic)
         self.rng = np.random.default_rng(0) if rng is None else rng
         self._width = self.parameter_upper - self.parameter_lower
+        # Arguments of _breed_offspring computed once (the settings are frozen).
+        self._bounds = np.stack(
+            [self.parameter_lower, self.parameter_upper, self._width, settings.mutation_scale * self._width]
+        )
+        self._breed_constants = np.array(
+            [
+                -settings.blend_alpha,
+                (1.0 + settings.blend_alpha) - (-settings.blend_alpha),
+                settings.crossover_rate,
+                settings.mutation_rate,
+                settings.mating_radius_factor * settings.niche_radius,
+                settings.branch_mutation_rate,
+            ]
+        )
         self.parameters, self.branches = self._sample(settings.population_size)
         # Replacement priority of the pending population for inject(): higher = keep longer.
         # Elites get their rank; bred and random individuals are unevaluated and rank lowest.
@@ -747,15 +801,21 @@ class OneStepGeneticAlgorithm:
         feasible = np.asarray(feasible, dtype=bool).reshape(size)
         winners, ranks = self.compute_clearing(self.parameters, self.branches, fitness, feasible)
         feasible_winners = winners[feasible[winners]]
+        # One gathered copy per payload; each peak holds a row of it (no copy per peak).
+        chosen = feasible_winners[: settings.peak_count]
+        chosen_parameters = self.parameters[chosen]
+        chosen_configurations = None if configurations is None else np.asarray(configurations, dtype=float)[chosen]
+        chosen_fitness = fitness[chosen].tolist()
+        chosen_amsip = chosen_fitness if amsip is None else np.asarray(amsip, dtype=float)[chosen].tolist()
         peaks = [
             Peak(
-                parameters=self.parameters[index].copy(),
-                branch=int(self.branches[index]),
-                fitness=float(fitness[index]),
-                configuration=None if configurations is None else np.array(configurations[index], dtype=float),
-                amsip=float(fitness[index] if amsip is None else amsip[index]),
+                parameters=chosen_parameters[k],
+                branch=branch,
+                fitness=chosen_fitness[k],
+                configuration=None if chosen_configurations is None else chosen_configurations[k],
+                amsip=chosen_amsip[k],
             )
-            for index in feasible_winners[: settings.peak_count]
+            for k, branch in enumerate(self.branches[chosen].tolist())
         ]
         self.last_fitness = fitness.copy()
         self.last_feasible = feasible.copy()
@@ -802,18 +862,10 @@ class OneStepGeneticAlgorithm:
             noise,
             jump_draws,
             shifts,
-            self.parameter_lower,
-            self.parameter_upper,
-            self._width,
+            self._bounds,
             self.periodic,
             self.branch_count,
-            -settings.blend_alpha,
-            (1.0 + settings.blend_alpha) - (-settings.blend_alpha),
-            settings.crossover_rate,
-            settings.mutation_rate,
-            settings.mating_radius_factor * settings.niche_radius,
-            settings.mutation_scale * self._width,
-            settings.branch_mutation_rate,
+            self._breed_constants,
         )
         immigrants, immigrant_branches = self._sample(settings.immigrant_count)
         self.parameters = np.concatenate([self.parameters[elites], children, immigrants], axis=0)
@@ -836,21 +888,26 @@ class OneStepGeneticAlgorithm:
         Returns:
             ``(k,)`` int population slots that now hold the injected individuals.
         """
-        parameters = np.asarray(parameters, dtype=float).reshape(-1, self.parameter_dimension)
+        parameters = np.ascontiguousarray(parameters, dtype=float).reshape(-1, self.parameter_dimension)
         count = parameters.shape[0]
         if count > self.population_size:
             raise ValueError(f"cannot inject {count} individuals into a population of {self.population_size}")
-        branches = np.broadcast_to(np.asarray(branches, dtype=int), (count,))
-        if np.any((branches < 0) | (branches >= self.branch_count)):
+        branches = np.asarray(branches, dtype=np.int64)
+        branches = np.ascontiguousarray(branches if branches.shape == (count,) else np.broadcast_to(branches, (count,)))
+        if count and (branches.min() < 0 or branches.max() >= self.branch_count):
             raise ValueError(f"branches must be in 0..{self.branch_count - 1}")
-        # Lowest priority first; among equals, the last slots first.
-        order = np.lexsort((-np.arange(self.population_size), self._keep_priority))
-        slots = order[:count]
-        self.parameters = self.parameters.copy()
-        self.branches = self.branches.copy()
-        self.parameters[slots] = self._bound(parameters)
-        self.branches[slots] = branches
-        self._keep_priority[slots] = np.inf
+        # Lowest priority first; among equals, the last slots first (see _inject_rows).
+        self.parameters, self.branches, slots = _inject_rows(
+            self.parameters,
+            self.branches,
+            self._keep_priority,
+            parameters,
+            branches,
+            self.parameter_lower,
+            self.parameter_upper,
+            self._width,
+            self.periodic,
+        )
         return slots
 
     def evolve(self, fitness_fn: FitnessFunction, generations: int = 1) -> list[Peak]:
@@ -880,6 +937,9 @@ class OneStepGeneticAlgorithm:
 
 #: Above this many node pairs per level the DP transition uses spatial hashing (same result).
 DENSE_TRANSITION_PAIRS = 262144
+
+#: ``blocked`` argument of :func:`_run_dense_levels` when no edge is excluded.
+_NO_BLOCKED_EDGES = np.zeros((0, 3), dtype=np.int64)
 
 
 @kernel
@@ -1146,17 +1206,14 @@ def compute_reachable_sequence(
         raise ValueError("level_configurations and level_scores must have the same length")
     root = np.ascontiguousarray(root_configuration, dtype=float).reshape(-1)
     n = root.shape[0]
-    steps = np.asarray(max_joint_steps, dtype=float)
-    steps = np.ascontiguousarray(np.broadcast_to(steps, (levels, n)) if steps.ndim == 1 else steps.reshape(levels, n))
+    steps_given = np.asarray(max_joint_steps, dtype=float)
+    steps = np.empty((levels, n))
+    steps[:] = steps_given if steps_given.ndim == 1 else steps_given.reshape(levels, n)
     # All levels in flat arrays: level i is rows offsets[i]:offsets[i+1] (one kernel call per DP).
-    sizes = [np.shape(c)[0] if np.ndim(c) == 2 else np.size(c) // n for c in level_configurations]
-    offsets = np.zeros(levels + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum(sizes)
-    configurations = (
-        np.concatenate([np.asarray(c, dtype=float).reshape(-1, n) for c in level_configurations], axis=0)
-        if levels
-        else np.zeros((0, n))
-    )
+    level_configurations = [np.asarray(c, dtype=float).reshape(-1, n) for c in level_configurations]
+    sizes = [c.shape[0] for c in level_configurations]
+    offsets = np.array([0, *itertools.accumulate(sizes)], dtype=np.int64)
+    configurations = np.concatenate(level_configurations, axis=0) if levels else np.zeros((0, n))
     scores = np.concatenate([np.asarray(v, dtype=float).reshape(-1) for v in level_scores]) if levels else np.zeros(0)
     if scores.shape[0] != configurations.shape[0]:
         raise ValueError("each level needs one score per node")
@@ -1181,8 +1238,10 @@ def compute_reachable_sequence(
     hash_joints_of: list[np.ndarray | None] = [None] * levels
     for level in range(levels):
         previous_count = 1 if level == 0 else sizes[level - 1]
+        if hash_joint_count <= 0 or previous_count * sizes[level] <= DENSE_TRANSITION_PAIRS:
+            continue  # small for sure (the allowed nodes are fewer): dense
         allowed_count = int(np.count_nonzero(allowed[level_slice(level)]))
-        if hash_joint_count > 0 and previous_count * allowed_count > DENSE_TRANSITION_PAIRS:
+        if previous_count * allowed_count > DENSE_TRANSITION_PAIRS:
             previous = root[None] if level == 0 else configurations[level_slice(level - 1)]
             joints = _choose_hash_joints(
                 previous, configurations[level_slice(level)][allowed[level_slice(level)]], steps[level], hash_joint_count
@@ -1226,9 +1285,8 @@ def compute_reachable_sequence(
 
     def run_from(start: int) -> int:
         """(Re)compute levels start.. (the earlier ones are kept); returns the depth reached."""
-        blocked_rows = np.array(
-            [(level, a, b) for level in range(start, levels) for a, b in sorted(blocked[level])], dtype=np.int64
-        ).reshape(-1, 3)
+        rows = [(level, a, b) for level in range(start, levels) for a, b in sorted(blocked[level])]
+        blocked_rows = np.array(rows, dtype=np.int64).reshape(-1, 3) if rows else _NO_BLOCKED_EDGES
         level = start
         while level < levels:
             if hash_joints_of[level] is not None:
@@ -1269,8 +1327,6 @@ def compute_reachable_sequence(
             budget_exhausted=exhausted,
         )
 
-    # Rows of the start and end configuration of an edge (level, a, b) in [root; configurations].
-    with_root = np.concatenate([root[None], configurations], axis=0)
     start = 0
     check_round = 0
     while True:
@@ -1302,11 +1358,12 @@ def compute_reachable_sequence(
         if remaining is not None:
             edges = edges[:remaining]
         edge_levels = np.array([edge[0] for edge in edges], dtype=int)
-        start_rows = [0 if level == 0 else 1 + int(offsets[level - 1]) + a for level, a, _ in edges]
-        end_rows = [1 + int(offsets[level]) + b for level, _, b in edges]
-        passable = np.asarray(
-            transition_check(edge_levels, with_root[start_rows], with_root[end_rows]), dtype=bool
-        ).reshape(len(edges))
+        # Start and end configurations of the edges: rows of the flat array (the root for level 0).
+        starts = np.empty((len(edges), n))
+        for row, (level, a, _) in enumerate(edges):
+            starts[row] = root if level == 0 else configurations[offsets[level - 1] + a]
+        finals = configurations[[int(offsets[level]) + b for level, _, b in edges]]
+        passable = np.asarray(transition_check(edge_levels, starts, finals), dtype=bool).reshape(len(edges))
         checked += len(edges)
         rejected += int(np.count_nonzero(~passable))
         for (level, previous_index, index), ok in zip(edges, passable):
@@ -1885,17 +1942,24 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             # One batched IK + AMSIP call for all visible populations (performance, DESIGN.md).
             solution, amsip = self.compute_candidates(targets, parameters, branches, counts, q_current, evaluator)
             fitness = np.where(solution.feasible, amsip, 0.0)
+            if self.sequence_nodes == "population":
+                # Every feasible individual is a node: one gather for all populations, then the
+                # rows of population k are a slice of it (keep is sorted).
+                keep_all = np.flatnonzero(solution.feasible)
+                bounds = np.searchsorted(keep_all, np.arange(len(visible) + 1) * size).tolist()
+                kept = (solution.configurations[keep_all], amsip[keep_all], branches[keep_all])
             for k, i in enumerate(visible):
                 rows = slice(k * size, (k + 1) * size)
                 feasible = solution.feasible[rows]
                 configurations = solution.configurations[rows]
                 peaks[i] = self.populations[i].advance(fitness[rows], feasible, configurations, amsip[rows])
                 if self.sequence_nodes == "population":
-                    keep = np.flatnonzero(feasible)
-                elif generation == 0 and i in injected:
-                    keep = injected[i][feasible[injected[i]]]
-                else:
-                    keep = np.zeros(0, dtype=int)
+                    nodes = slice(bounds[k], bounds[k + 1])
+                    node_configurations[i].append(kept[0][nodes])
+                    node_scores[i].append(kept[1][nodes])
+                    node_branches[i].append(kept[2][nodes])
+                    continue
+                keep = injected[i][feasible[injected[i]]] if generation == 0 and i in injected else np.zeros(0, dtype=int)
                 node_configurations[i].append(configurations[keep])
                 node_scores[i].append(amsip[rows][keep])
                 node_branches[i].append(branches[rows][keep])
@@ -1913,9 +1977,10 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
                 configurations = configurations + [np.array([peak.configuration for peak in peaks[i]]).reshape(-1, n)]
                 scores = scores + [np.array([peak.amsip for peak in peaks[i]], dtype=float)]
                 node_branch = node_branch + [np.array([peak.branch for peak in peaks[i]], dtype=int)]
-            level_configurations.append(np.concatenate(configurations, axis=0))
-            level_scores.append(np.concatenate(scores))
-            level_branches.append(np.concatenate(node_branch).astype(int))
+            # One generation per period (the seeds'): a single array per level, used as it is.
+            level_configurations.append(configurations[0] if len(configurations) == 1 else np.concatenate(configurations))
+            level_scores.append(scores[0] if len(scores) == 1 else np.concatenate(scores))
+            level_branches.append(node_branch[0] if len(node_branch) == 1 else np.concatenate(node_branch))
         # The IK branch of each node is the one its individual was solved on (no re-derivation).
         root_branch = None if self.allow_branch_changes else int(current_branch[0])
         sequence = compute_reachable_sequence(
