@@ -13,12 +13,17 @@ planner:
     mode: multi_preview
     seed: 0
     use_sim_time: true
+    camera_timeout_s: 3.0       # wall time to wait for the camera before using its last data
+    camera_staleness_s: 0.5     # sim time the last camera data may stand in, then halt (empty plans)
 controller:
   ros__parameters:
     scenario: planar_af
     mode: multi_preview
     seed: 0
     use_sim_time: true
+    plan_timeout_s: 4.0         # wall time to wait for a plan (or the camera) before answering without it
+    plan_staleness_s: 0.3       # sim time the last plan may stand in, then local min-norm fallback
+    camera_staleness_s: 0.5     # sim time without camera data, then zero-velocity commands (halt)
 simulator:
   ros__parameters:
     scenario: planar_af
@@ -26,6 +31,7 @@ simulator:
     seed: 0
     stepping: lockstep          # or realtime
     resend_timeout_s: 2.0
+    command_timeout_s: 6.0      # no valid command for this long: halt the arm and end the episode
     required_nodes: [camera_window, planner, controller]
     summary_path: ""
 recorder:

@@ -64,6 +64,9 @@ RECORDED_TOPICS = (
     "/diagnostics",
 )
 
+#: Nodes whose loss mid-episode the graph handles (fallback or halt), so the run goes on.
+FAULT_TOLERANT_NODES = ("camera_window", "planner", "controller")
+
 #: Seconds to wait for nodes to stop after SIGINT before SIGKILL.
 STOP_TIMEOUT_S = 20.0
 
@@ -100,6 +103,13 @@ def node_parameters(
     # one of them on every topic), so nothing published after the start is lost.
     sim_time_nodes = 4  # camera_window, planner, controller, recorder subscribe /clock
     camera_obstacle_readers = 2 + (1 if mode == "potential" else 0)
+    # On the wall clock the arm keeps moving on the last command while a node waits, so the
+    # fault timeouts are short (lockstep keeps the nodes' defaults: there the arm stands still
+    # while waiting). Each wait is shorter than the next node's (docs/reliability/faults.md).
+    realtime_timeouts = (
+        {"planner": {"camera_timeout_s": 0.2}, "controller": {"plan_timeout_s": 0.3}, "simulator": {"command_timeout_s": 0.5}}
+        if realtime else {}
+    )
     return {
         "recorder": {
             "ros__parameters": {
@@ -126,12 +136,14 @@ def node_parameters(
                     "/planner/markers:1",
                     "/diagnostics:1",
                 ],
+                **realtime_timeouts.get("planner", {}),
             }
         },
         "controller": {
             "ros__parameters": {
                 **shared,
                 "expected_subscribers": ["/joint_command:2", "/controller/predictions:1", "/diagnostics:1"],
+                **realtime_timeouts.get("controller", {}),
             }
         },
         "simulator": {
@@ -150,6 +162,7 @@ def node_parameters(
                     "/avoidman/summary:1",
                     "/diagnostics:1",
                 ],
+                **realtime_timeouts.get("simulator", {}),
             }
         },
     }
@@ -194,9 +207,11 @@ class NodeProcesses:
         self.processes[name] = process
         return process
 
-    def failed(self) -> tuple[str, int] | None:
-        """A node that exited with an error status, if any."""
+    def failed(self, ignore: set[str] | frozenset[str] = frozenset()) -> tuple[str, int] | None:
+        """A node (not in ``ignore``) that exited with an error status, if any."""
         for name, process in self.processes.items():
+            if name in ignore:
+                continue
             code = process.poll()
             if code not in (None, 0):
                 return name, code
@@ -308,10 +323,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name in NODE_NAMES:
             nodes.start(name, params_file, environment, work, capture_stdout=(name == "simulator"))
         simulator = nodes.processes["simulator"]
-        threading.Thread(target=_follow_progress, args=(simulator, progress), daemon=True).start()
+        stepping = threading.Event()
+        threading.Thread(target=_follow_progress, args=(simulator, progress, stepping), daemon=True).start()
+        lost: set[str] = set()
         while simulator.poll() is None:
-            failure = nodes.failed()
-            if failure is not None:
+            failure = nodes.failed(ignore=lost)
+            if failure is not None and stepping.is_set() and failure[0] in FAULT_TOLERANT_NODES:
+                # Mid-episode the graph copes without it: fallback or halt (docs/reliability/faults.md).
+                name, code = failure
+                print(f"avoidman-launch: warning: node {name} exited with status {code} mid-episode; the graph continues without it", file=sys.stderr)
+                lost.add(name)
+            elif failure is not None:
                 name, code = failure
                 print(f"avoidman-launch: error: node {name} exited with status {code}: {nodes.log_tail(name)}", file=sys.stderr)
                 nodes.stop(NODE_NAMES)
@@ -353,10 +375,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _follow_progress(process: subprocess.Popen, progress: TerminalProgress) -> None:
+def _follow_progress(process: subprocess.Popen, progress: TerminalProgress, stepping: threading.Event) -> None:
     for line in process.stdout:
         parts = line.split()
         if len(parts) == 3 and parts[0] == "progress":
+            stepping.set()
             progress(int(parts[1]), int(parts[2]))
 
 

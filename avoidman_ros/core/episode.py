@@ -267,12 +267,19 @@ class ControlStage:
         self.controller: RedundancyController = make_controller(mode, robot, parameters, path=self.path)
         self.history: list[np.ndarray] = []
 
-    def compute(self, time_s: float, q: np.ndarray, plan: PlannerOutput | None, seen_obstacles: tuple) -> ControllerOutput:
-        """q̇ at t; the primary task r_d(t), ṙ_d(t) is given (000 eq.1)."""
+    def compute(
+        self, time_s: float, q: np.ndarray, plan: PlannerOutput | None, seen_obstacles: tuple, controller: RedundancyController | None = None
+    ) -> ControllerOutput:
+        """q̇ at t; the primary task r_d(t), ṙ_d(t) is given (000 eq.1).
+
+        ``controller`` replaces the mode's controller for this step (the controller node's local
+        fallback while the planner is lost); the history is kept either way, so the mode's
+        controller resumes with it.
+        """
         target = encoding.round_trip_target(self._scenario.trajectory.compute_target(time_s))
         velocity = self._scenario.trajectory.compute_task_velocity(time_s, self._robot.task_kind)
         history = np.array(self.history) if self.history else np.zeros((0, self._robot.nq))
-        output = self.controller.compute_command(ControllerInput(time_s, q, history, target, velocity, plan, seen_obstacles))
+        output = (controller or self.controller).compute_command(ControllerInput(time_s, q, history, target, velocity, plan, seen_obstacles))
         self.history.insert(0, np.array(q, dtype=float))
         del self.history[HISTORY_LENGTH:]
         return output

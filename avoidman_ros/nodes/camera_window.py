@@ -4,7 +4,9 @@ Subscribes ``/joint_states``; for each new state publishes what the window aroun
 the desired hand pose now and at the visible future times (``/camera/targets``, nav_msgs/Path),
 every obstacle primitive seen so far (``/camera/obstacles``, visualization_msgs/MarkerArray) and
 the window itself (``/camera/window``). Thin wrapper of
-:class:`avoidman_ros.core.episode.MeasurementStage`.
+:class:`avoidman_ros.core.episode.MeasurementStage`. Joint states are validated
+(:mod:`avoidman_ros.nodes.validation`); a rejected one is dropped, counted in the ``/diagnostics``
+status and answered by nobody (the simulator re-sends unanswered states).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -27,7 +29,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import MeasurementStage, build_controller_parameters  # noqa: E402
-from avoidman_ros.nodes import graph, messages  # noqa: E402
+from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
 
 
 class CameraWindowNode(Node):
@@ -54,11 +56,16 @@ class CameraWindowNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
+        self.validator = validation.MessageValidator(self.get_logger())
         self._last_stamp_ns: int | None = None
         self._cached: tuple[Path, MarkerArray, MarkerArray] | None = None
 
     def on_joint_state(self, message: JointState) -> None:
         stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        problem = validation.check_joint_vector(message.name, message.position, self.robot.joint_names, "position")
+        problem = problem or validation.check_stamp(stamp_ns, self._last_stamp_ns, self.get_clock().now().nanoseconds)
+        if not self.validator.accept(graph.JOINT_STATES, problem):
+            return
         if stamp_ns == self._last_stamp_ns and self._cached is not None:
             for publisher, cached in zip((self.targets_publisher, self.obstacles_publisher, self.window_publisher), self._cached):
                 publisher.publish(cached)
@@ -95,13 +102,13 @@ class CameraWindowNode(Node):
         return MarkerArray(markers=[marker])
 
     def _publish_diagnostics(self, stamp_ns: int, compute_s: float, visible: int, seen: int) -> None:
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="camera_window", hardware_id="avoidman")
-        status.values = [
-            KeyValue(key="compute_time_us", value=f"{compute_s * 1e6:.1f}"),
-            KeyValue(key="visible_future_targets", value=str(visible)),
-            KeyValue(key="seen_obstacles", value=str(seen)),
+        values = [
+            ("compute_time_us", f"{compute_s * 1e6:.1f}"),
+            ("visible_future_targets", str(visible)),
+            ("seen_obstacles", str(seen)),
+            *self.validator.diagnostic_values(),
         ]
-        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "camera_window", DiagnosticStatus.OK, "", values))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,10 +1,21 @@
 """``controller`` node: the redundancy controller q̇ = J⁺(ṙ_d + K_p e) + N l (ALGORITHMS §1, §5).
 
-Waits for the joint state and the plan of the same stamp (and, in potential mode, the camera's
-obstacles), then publishes the joint velocity command stamped with the state it answers
+Waits for the joint state, the plan and the camera's targets of the same stamp (and, in potential
+mode, the camera's obstacles), then publishes the joint velocity command stamped with the state it answers
 (``/joint_command``, sensor_msgs/JointState velocities) and, in predictive modes, the predicted
 configurations q̂(t_i*) (``/controller/predictions``). Thin wrapper of
 :class:`avoidman_ros.core.episode.ControlStage`; path_planning computes its offline path at start.
+
+Faults (``docs/reliability/faults.md``): every input is validated
+(:mod:`avoidman_ros.nodes.validation`); a rejected message is dropped and counted. A plan (or, in
+potential mode, obstacles; or the camera's targets) missing ``plan_timeout_s`` wall seconds after
+its state is *lost*: the
+controller then answers each state at once, with the last plan while it is at most
+``plan_staleness_s`` old, after that in the local min-norm mode (l = 0), and returns to its mode
+with the next fresh plan. It watches ``/camera/targets`` as the camera's heartbeat: when the newest
+camera message is more than ``camera_staleness_s`` (sim time) older than the state, it halts the
+arm (zero joint velocity) until the camera is back. Its ``/diagnostics`` status says which of
+these it is doing (``active_mode``, level OK / WARN / ERROR) and counts the rejections.
 """
 
 from __future__ import annotations
@@ -17,16 +28,19 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from avoidman_ros.core import encoding  # noqa: E402
+from avoidman_ros.core.controllers import make_controller  # noqa: E402
 from avoidman_ros.core.episode import PLANNER_MODES, ControlStage, build_controller_parameters  # noqa: E402
 from avoidman_ros.core.planner import PlannerOutput  # noqa: E402
-from avoidman_ros.nodes import graph, messages  # noqa: E402
-
+from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
 
 class ControllerNode(Node):
     """Publishes the command answering each (joint state, plan) pair."""
@@ -35,16 +49,31 @@ class ControllerNode(Node):
         super().__init__("controller")
         self.settings = graph.ScenarioParameters(self)
         scenario = self.settings.scenario
+        self.plan_timeout_s = graph.declare_seconds(
+            self, "plan_timeout_s", 4.0, "wall time to wait for the plan (potential mode: and obstacles) of a state before answering without it", 0.01
+        )
+        self.plan_staleness_s = graph.declare_seconds(
+            self, "plan_staleness_s", 0.3, "sim time the last plan stands in for a missing one before the local fallback"
+        )
+        self.camera_staleness_s = graph.declare_seconds(
+            self, "camera_staleness_s", 0.5, "sim time without camera messages after which the arm is halted", 0.0
+        )
+        self._plan_staleness_ns = encoding.time_to_nanoseconds(self.plan_staleness_s)
+        self._camera_staleness_ns = encoding.time_to_nanoseconds(self.camera_staleness_s)
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.uses_obstacles = self.settings.mode == "potential"
         self.uses_plan = self.settings.mode in PLANNER_MODES
         self.stage = ControlStage(scenario, self.robot, self.settings.mode, self.parameters)
+        # The local min-norm controller (l = 0) needs nothing from the planner or the camera.
+        self.fallback = make_controller("local", self.robot, self.parameters)
+        self.validator = validation.MessageValidator(self.get_logger())
         self.command_publisher = self.create_publisher(JointState, graph.JOINT_COMMAND, graph.COMMAND_QOS)
         self.predictions_publisher = self.create_publisher(JointTrajectory, graph.CONTROLLER_PREDICTIONS, graph.COMMAND_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
         self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         self.create_subscription(JointTrajectory, graph.PLANNER_IMAGINARY, self.on_plan, graph.COMMAND_QOS)
+        self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_camera_targets, graph.SENSOR_QOS)
         if self.uses_obstacles:
             self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
         self.readiness = graph.Readiness(
@@ -55,22 +84,60 @@ class ControllerNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
-        self._inputs = graph.StampedInputs(("state", "plan", "obstacles") if self.uses_obstacles else ("state", "plan"))
+        # The camera's targets are waited for too (as a heartbeat): with the planner lost, the
+        # camera would otherwise fall ever further behind a controller that answers at once.
+        names = ("state", "plan", "camera", "obstacles") if self.uses_obstacles else ("state", "plan", "camera")
+        self._inputs = graph.StampedInputs(names, wait_timeout_s=self.plan_timeout_s)
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
+        self._last_plan: tuple[int, JointTrajectory] | None = None
+        self._last_obstacles: tuple = ()
+        self._camera_stamp_ns: int | None = None
+        self._first_state_ns: int | None = None
+        self._active_mode = self.settings.mode
+        # Steady clock: in lockstep sim time stands still while an input is missing.
+        self.create_timer(min(0.05, self.plan_timeout_s / 4), self._try_command, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # Inputs ----------------------------------------------------------------------------------
+
+    def _stamp_problem(self, stamp_ns: int) -> validation.Problem | None:
+        return validation.check_stamp(stamp_ns, self._inputs.answered_ns, self.get_clock().now().nanoseconds)
 
     def on_joint_state(self, message: JointState) -> None:
-        self._inputs.put("state", messages.time_nanoseconds(message.header.stamp), np.array(message.position, dtype=float))
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        problem = validation.check_joint_vector(message.name, message.position, self.robot.joint_names, "position")
+        if not self.validator.accept(graph.JOINT_STATES, problem or self._stamp_problem(stamp_ns)):
+            return
+        self._inputs.put("state", stamp_ns, np.array(message.position, dtype=float))
         self._try_command()
 
     def on_plan(self, message: JointTrajectory) -> None:
-        self._inputs.put("plan", messages.time_nanoseconds(message.header.stamp), message)
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        problem = validation.check_plan(message, self.robot.joint_names, self.parameters.preview_time_s, self.parameters.preview_count)
+        if not self.validator.accept(graph.PLANNER_IMAGINARY, problem or self._stamp_problem(stamp_ns)):
+            return
+        self._inputs.put("plan", stamp_ns, message)
         self._try_command()
 
     def on_obstacles(self, message: MarkerArray) -> None:
-        stamp_ns = messages.time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
-        self._inputs.put("obstacles", stamp_ns, message)
+        stamp_ns = messages.marker_array_stamp_ns(message)
+        problem, primitives = validation.check_obstacle_markers(message)
+        if not self.validator.accept(graph.CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
+            return
+        self._note_camera(stamp_ns)
+        self._inputs.put("obstacles", stamp_ns, primitives)
         self._try_command()
+
+    def on_camera_targets(self, message: Path) -> None:
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        if not self.validator.accept(graph.CAMERA_TARGETS, validation.check_target_path(message) or self._stamp_problem(stamp_ns)):
+            return
+        self._note_camera(stamp_ns)
+        self._inputs.put("camera", stamp_ns, True)
+        self._try_command()
+
+    def _note_camera(self, stamp_ns: int) -> None:
+        self._camera_stamp_ns = stamp_ns if self._camera_stamp_ns is None else max(self._camera_stamp_ns, stamp_ns)
 
     def _decode_plan(self, message: JointTrajectory, time_s: float, q: np.ndarray) -> PlannerOutput:
         count = self.parameters.preview_count
@@ -85,35 +152,72 @@ class ControllerNode(Node):
         future_times = time_s + preview_time * np.arange(1, count + 1)
         return PlannerOutput(time_s, future_times, configurations, np.where(valid, 0.0, -np.inf), valid, [[] for _ in range(count)])
 
+    # Command ---------------------------------------------------------------------------------
+
     def _try_command(self) -> None:
         complete = self._inputs.pop_complete()
         if complete is None:
             return
         stamp_ns, inputs = complete
-        q, plan_message, obstacles_message = inputs["state"], inputs["plan"], inputs.get("obstacles")
         if stamp_ns == self._last_stamp_ns:
             for publisher, message in self._cached:
                 publisher.publish(message)
             return
         started = time.perf_counter()
         time_s = stamp_ns * 1e-9
-        plan = self._decode_plan(plan_message, time_s, q) if self.uses_plan else None
-        seen = messages.primitives_from_markers(obstacles_message) if obstacles_message is not None else ()
-        output = self.stage.compute(time_s, q, plan, seen)
+        q = inputs["state"]
+        if self._first_state_ns is None:
+            self._first_state_ns = stamp_ns
+        if "plan" in inputs:
+            self._last_plan = (stamp_ns, inputs["plan"])
+        if "obstacles" in inputs:
+            self._last_obstacles = inputs["obstacles"]
+        # Ages in integer ns, so that a limit of k steps means exactly k steps.
+        camera_age_ns = stamp_ns - (self._camera_stamp_ns if self._camera_stamp_ns is not None else self._first_state_ns)
+        plan_age_ns = stamp_ns - self._last_plan[0] if self._last_plan is not None else None
+        camera_age_s = camera_age_ns * 1e-9
+        plan_age_s = plan_age_ns * 1e-9 if plan_age_ns is not None else float("inf")
         names = self.robot.joint_names
-        outgoing = [(self.command_publisher, messages.joint_state(stamp_ns, names, None, output.joint_velocity))]
-        if output.predictions is not None:
-            offsets = self.parameters.preview_time_s * np.arange(1, len(output.predictions) + 1)
-            outgoing.append((self.predictions_publisher, messages.joint_trajectory(stamp_ns, names, offsets, output.predictions)))
+        speed_scaled = False
+        if camera_age_ns > self._camera_staleness_ns:
+            # Without the camera the obstacles may have moved or new ones appeared: hold the arm.
+            active, level, text = "halted", DiagnosticStatus.ERROR, f"halted: no camera data for {camera_age_s:.3f} s (limit {self.camera_staleness_s} s)"
+            outgoing = [(self.command_publisher, messages.joint_state(stamp_ns, names, None, np.zeros(self.robot.nq)))]
+        else:
+            plan, controller = None, None
+            active, level, text = self.settings.mode, DiagnosticStatus.OK, ""
+            if self.uses_plan and "plan" in inputs:
+                plan = self._decode_plan(inputs["plan"], time_s, q)
+            elif self.uses_plan and plan_age_ns is not None and plan_age_ns <= self._plan_staleness_ns:
+                plan = self._decode_plan(self._last_plan[1], time_s, q)
+                level, text = DiagnosticStatus.WARN, f"planner lost: last plan ({plan_age_s:.3f} s old)"
+            elif self.uses_plan:
+                controller, active = self.fallback, "local"
+                level, text = DiagnosticStatus.WARN, f"planner lost: local min-norm fallback (last plan {plan_age_s:.3f} s old)"
+            if self.uses_obstacles and "obstacles" not in inputs and level == DiagnosticStatus.OK:
+                level, text = DiagnosticStatus.WARN, f"camera obstacles lost: last ones ({camera_age_s:.3f} s old)"
+            output = self.stage.compute(time_s, q, plan, self._last_obstacles, controller)
+            speed_scaled = bool(output.speed_scaled)
+            outgoing = [(self.command_publisher, messages.joint_state(stamp_ns, names, None, output.joint_velocity))]
+            if output.predictions is not None:
+                offsets = self.parameters.preview_time_s * np.arange(1, len(output.predictions) + 1)
+                outgoing.append((self.predictions_publisher, messages.joint_trajectory(stamp_ns, names, offsets, output.predictions)))
+        if active != self._active_mode:
+            self.get_logger().warning(f"t = {time_s:.3f} s: {self._active_mode} -> {active}" + (f" ({text})" if text else ""))
+            self._active_mode = active
         self._last_stamp_ns, self._cached = stamp_ns, outgoing
         for publisher, message in outgoing:
             publisher.publish(message)
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="controller", hardware_id="avoidman")
-        status.values = [
-            KeyValue(key="compute_time_us", value=f"{(time.perf_counter() - started) * 1e6:.1f}"),
-            KeyValue(key="speed_scaled", value=str(bool(output.speed_scaled))),
+        values = [
+            ("compute_time_us", f"{(time.perf_counter() - started) * 1e6:.1f}"),
+            ("speed_scaled", str(speed_scaled)),
+            ("active_mode", active),
+            ("plan_age_s", f"{plan_age_s:.6f}"),
+            ("camera_age_s", f"{camera_age_s:.6f}"),
+            ("inputs_lost", ",".join(sorted(self._inputs.lost))),
+            *self.validator.diagnostic_values(),
         ]
-        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "controller", level, text, values))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -14,6 +14,7 @@ import os
 import re
 import sys
 import tempfile
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -70,6 +71,12 @@ def descriptor(description: str, parameter_type: int, **constraints: Any) -> Par
     if constraints:
         raise TypeError(f"unknown descriptor constraints {sorted(constraints)}")
     return result
+
+
+def declare_seconds(node: Node, name: str, default: float, description: str, low: float = 0.0, high: float = 3600.0) -> float:
+    """Declare a double parameter in seconds (range ``low``..``high``) and return its value."""
+    node.declare_parameter(name, default, descriptor(description, ParameterType.PARAMETER_DOUBLE, floating_point_range=(low, high)))
+    return float(node.get_parameter(name).value)
 
 
 class NodeConfigurationError(ValueError):
@@ -250,28 +257,82 @@ class Readiness:
 class StampedInputs:
     """Latest messages per input, keyed by the stamp of the state they answer.
 
-    A node answers state k once every input for stamp k has arrived; older stamps can never be
-    answered any more (the simulator has moved on) and are dropped.
+    The first name is the primary input (the joint state); the node answers state k once every
+    input for stamp k has arrived. Older stamps can never be answered any more (the simulator has
+    moved on) and are dropped.
+
+    With ``wait_timeout_s``, a secondary input still missing when the oldest unanswered state has
+    waited ``wait_timeout_s`` (wall time) becomes *lost*: from then on the node answers each state as
+    soon as the primary input is there, with whatever secondary inputs that stamp has, so a dead
+    upstream node cannot stall the graph (in lockstep nothing else would move). A lost input
+    recovers when a message of it arrives that is not older than the last answered stamp.
+
+    Args:
+        names: Input names, primary first.
+        wait_timeout_s: Wall seconds to wait for a secondary input (None: wait for ever).
+        wall_clock_s: Monotonic clock, s (injectable for tests).
+
+    Attributes:
+        lost: Secondary inputs currently lost.
+        answered_ns: Stamp of the last answered state (None before the first).
+        newest_primary_ns: Newest primary stamp received (None before the first).
     """
 
-    def __init__(self, names: tuple[str, ...]) -> None:
+    #: Pending stamps kept per input; a flood of messages that never complete a stamp (for example
+    #: bogus stamps) cannot grow the store beyond this.
+    MAX_PENDING = 64
+
+    def __init__(self, names: tuple[str, ...], wait_timeout_s: float | None = None, wall_clock_s: Callable[[], float] = time.monotonic) -> None:
+        self._names = names
+        self._primary = names[0]
         self._stores: dict[str, dict[int, Any]] = {name: {} for name in names}
+        self._primary_arrival_s: dict[int, float] = {}
+        self._wait_timeout_s = wait_timeout_s
+        self._wall_clock_s = wall_clock_s
+        self.lost: set[str] = set()
+        self.answered_ns: int | None = None
+        self.newest_primary_ns: int | None = None
 
     def put(self, name: str, stamp_ns: int, value: Any) -> None:
-        """Store one input."""
-        self._stores[name][stamp_ns] = value
+        """Store one input (recovering it if it was lost and ``stamp_ns`` is not stale)."""
+        store = self._stores[name]
+        if name == self._primary:
+            self._primary_arrival_s.setdefault(stamp_ns, self._wall_clock_s())
+            self.newest_primary_ns = stamp_ns if self.newest_primary_ns is None else max(self.newest_primary_ns, stamp_ns)
+        elif name in self.lost and (self.answered_ns is None or stamp_ns >= self.answered_ns):
+            self.lost.discard(name)
+        store[stamp_ns] = value
+        if len(store) > self.MAX_PENDING:
+            oldest_ns = min(store)
+            del store[oldest_ns]
+            if name == self._primary:
+                self._primary_arrival_s.pop(oldest_ns, None)
 
     def pop_complete(self) -> tuple[int, dict[str, Any]] | None:
-        """The newest stamp with every input present and those inputs, or None; forgets older ones."""
-        common = set.intersection(*(set(store) for store in self._stores.values()))
-        if not common:
+        """The newest answerable stamp and its inputs (lost ones only if present), or None.
+
+        Forgets that stamp and older ones. Once the oldest unanswered primary stamp has waited
+        ``wait_timeout_s`` (the oldest, so that in realtime, where new states keep coming, a dead
+        input is still noticed), the secondary inputs missing at the newest one become lost.
+        """
+        stamp_ns = self._newest_answerable()
+        if stamp_ns is None and self._wait_timeout_s is not None and self._primary_arrival_s:
+            if self._wall_clock_s() - min(self._primary_arrival_s.values()) > self._wait_timeout_s:
+                self.lost |= {name for name in self._names[1:] if self.newest_primary_ns not in self._stores[name]}
+                stamp_ns = self._newest_answerable()
+        if stamp_ns is None:
             return None
-        stamp_ns = max(common)
-        values = {name: store[stamp_ns] for name, store in self._stores.items()}
-        for store in self._stores.values():
+        values = {name: store[stamp_ns] for name, store in self._stores.items() if stamp_ns in store}
+        for store in (*self._stores.values(), self._primary_arrival_s):
             for key in [key for key in store if key <= stamp_ns]:
                 del store[key]
+        self.answered_ns = stamp_ns
         return stamp_ns, values
+
+    def _newest_answerable(self) -> int | None:
+        required = [self._stores[name] for name in self._names if name not in self.lost]
+        common = set.intersection(*(set(store) for store in required))
+        return max(common) if common else None
 
 
 def run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Node], None] | None = None) -> int:

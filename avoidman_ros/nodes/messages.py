@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, Vector3
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
@@ -44,6 +45,21 @@ def duration_message(duration_s: float) -> Duration:
 def header(time_ns: int, frame_id: str = WORLD_FRAME) -> Header:
     """A std_msgs/Header."""
     return Header(stamp=time_message(time_ns), frame_id=frame_id)
+
+
+def diagnostics(time_ns: int, name: str, level: bytes, text: str, values: Sequence[tuple[str, str] | KeyValue]) -> DiagnosticArray:
+    """diagnostic_msgs/DiagnosticArray with one status (hardware_id ``avoidman``).
+
+    Args:
+        time_ns: Stamp (the state the status belongs to).
+        name: Status name (the node's name; analysis reads ``compute_time_us`` by it).
+        level: ``DiagnosticStatus.OK``, ``WARN`` or ``ERROR``.
+        text: The status message.
+        values: KeyValues, or (key, value) pairs.
+    """
+    status = DiagnosticStatus(level=level, name=name, message=text, hardware_id="avoidman")
+    status.values = [value if isinstance(value, KeyValue) else KeyValue(key=value[0], value=value[1]) for value in values]
+    return DiagnosticArray(header=header(time_ns, ""), status=[status])
 
 
 # Joint states and commands -----------------------------------------------------------------
@@ -137,6 +153,11 @@ def obstacle_markers(time_ns: int, primitives: Sequence[Primitive], namespace_pr
         marker.color = ColorRGBA(r=red, g=green, b=blue, a=alpha)
         markers.append(marker)
     return MarkerArray(markers=markers)
+
+
+def marker_array_stamp_ns(message: MarkerArray) -> int:
+    """Stamp of an obstacles message: its first marker's (-1 for an empty array)."""
+    return time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
 
 
 def primitives_from_markers(message: MarkerArray, namespace_prefix: str = "") -> tuple[Primitive, ...]:

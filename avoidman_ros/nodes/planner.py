@@ -6,6 +6,14 @@ trajectory_msgs/JointTrajectory with time_from_start = i·t̂, valid previews on
 (``/planner/amsip``), every niche peak (``/planner/peaks``) and the imaginary arms as markers.
 Thin wrapper of :class:`avoidman_ros.core.episode.PlanningStage`. In modes without on-line
 planner it only forwards empty plans so the lockstep chain stays the same.
+
+Faults (``docs/reliability/faults.md``): every input is validated
+(:mod:`avoidman_ros.nodes.validation`); a rejected message is dropped and counted. Camera
+messages missing ``camera_timeout_s`` wall seconds after their state are *lost*: the planner then
+answers each state at once with the last measurement while it is at most ``camera_staleness_s``
+(sim time) old, its previews taken as the current ones; after that it halts: it publishes empty
+plans (no imaginary manipulators) with an ERROR status until the camera is back (the controller
+halts the arm on its own watch of the camera).
 """
 
 from __future__ import annotations
@@ -18,18 +26,20 @@ from avoidman_ros.ros_environment import ensure_ament_prefix_path
 ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.camera import Measurement  # noqa: E402
 from avoidman_ros.core.episode import PlanningStage, build_controller_parameters  # noqa: E402
-from avoidman_ros.nodes import graph, messages  # noqa: E402
+from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
 
 
 class PlannerNode(Node):
@@ -39,6 +49,12 @@ class PlannerNode(Node):
         super().__init__("planner")
         self.settings = graph.ScenarioParameters(self)
         scenario = self.settings.scenario
+        self.camera_timeout_s = graph.declare_seconds(
+            self, "camera_timeout_s", 3.0, "wall time to wait for the camera messages of a state before answering without them", 0.01
+        )
+        self.camera_staleness_s = graph.declare_seconds(
+            self, "camera_staleness_s", 0.5, "sim time the last camera measurement stands in for missing ones before the planner halts"
+        )
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.stage = PlanningStage(scenario, self.robot, self.settings.mode, self.settings.seed)
@@ -60,21 +76,41 @@ class PlannerNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
-        self._inputs = graph.StampedInputs(("state", "targets", "obstacles"))
+        self.validator = validation.MessageValidator(self.get_logger())
+        self._inputs = graph.StampedInputs(("state", "targets", "obstacles"), wait_timeout_s=self.camera_timeout_s)
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
+        # The last camera measurement (targets message, obstacles) and its stamps, for a lost camera.
+        self._last_targets: tuple[int, Path] | None = None
+        self._last_obstacles: tuple[int, tuple] | None = None
+        self._halted = False
+        # Steady clock: in lockstep sim time stands still while the camera is missing.
+        self.create_timer(min(0.05, self.camera_timeout_s / 4), self._try_plan, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _stamp_problem(self, stamp_ns: int) -> validation.Problem | None:
+        return validation.check_stamp(stamp_ns, self._inputs.answered_ns, self.get_clock().now().nanoseconds)
 
     def on_joint_state(self, message: JointState) -> None:
-        self._inputs.put("state", messages.time_nanoseconds(message.header.stamp), np.array(message.position, dtype=float))
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        problem = validation.check_joint_vector(message.name, message.position, self.robot.joint_names, "position")
+        if not self.validator.accept(graph.JOINT_STATES, problem or self._stamp_problem(stamp_ns)):
+            return
+        self._inputs.put("state", stamp_ns, np.array(message.position, dtype=float))
         self._try_plan()
 
     def on_targets(self, message: Path) -> None:
-        self._inputs.put("targets", messages.time_nanoseconds(message.header.stamp), message)
+        stamp_ns = messages.time_nanoseconds(message.header.stamp)
+        if not self.validator.accept(graph.CAMERA_TARGETS, validation.check_target_path(message) or self._stamp_problem(stamp_ns)):
+            return
+        self._inputs.put("targets", stamp_ns, message)
         self._try_plan()
 
     def on_obstacles(self, message: MarkerArray) -> None:
-        stamp_ns = messages.time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
-        self._inputs.put("obstacles", stamp_ns, message)
+        stamp_ns = messages.marker_array_stamp_ns(message)
+        problem, primitives = validation.check_obstacle_markers(message)
+        if not self.validator.accept(graph.CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
+            return
+        self._inputs.put("obstacles", stamp_ns, primitives)
         self._try_plan()
 
     def _try_plan(self) -> None:
@@ -82,23 +118,41 @@ class PlannerNode(Node):
         if complete is None:
             return
         stamp_ns, inputs = complete
-        q, targets, obstacles = inputs["state"], inputs["targets"], inputs["obstacles"]
         if stamp_ns == self._last_stamp_ns:
             for publisher, message in self._cached:
                 publisher.publish(message)
             return
         started = time.perf_counter()
         time_s = stamp_ns * 1e-9
-        _, future = messages.parse_target_path(targets, self.parameters.preview_time_s, self.parameters.preview_count)
-        seen = messages.primitives_from_markers(obstacles)
-        future_times = time_s + self.parameters.preview_time_s * np.arange(1, self.parameters.preview_count + 1)
-        measurement = Measurement(time_s, future_times, future, seen)
-        plan = self.stage.compute(time_s, q, measurement)
+        q = inputs["state"]
+        if "targets" in inputs:
+            self._last_targets = (stamp_ns, inputs["targets"])
+        if "obstacles" in inputs:
+            self._last_obstacles = (stamp_ns, inputs["obstacles"])
+        # Age in integer ns, so that a limit of k steps means exactly k steps.
+        ages_ns = [stamp_ns - last[0] for last in (self._last_targets, self._last_obstacles) if last is not None]
+        camera_age_ns = max(ages_ns) if len(ages_ns) == 2 else None
+        camera_age_s = camera_age_ns * 1e-9 if camera_age_ns is not None else float("inf")
+        level, text = DiagnosticStatus.OK, ""
+        if camera_age_ns is None or camera_age_ns > encoding.time_to_nanoseconds(self.camera_staleness_s):
+            plan = None
+            level, text = DiagnosticStatus.ERROR, f"halted: no camera data for {camera_age_s:.3f} s (limit {self.camera_staleness_s} s)"
+        else:
+            if camera_age_ns > 0:
+                level, text = DiagnosticStatus.WARN, f"camera lost: last measurement ({camera_age_s:.3f} s old)"
+            # A stale path's previews are indexed by its own stamp, so they stand in for the
+            # current previews i = 1..p (off by at most camera_staleness_s in time).
+            _, future = messages.parse_target_path(self._last_targets[1], self.parameters.preview_time_s, self.parameters.preview_count)
+            future_times = time_s + self.parameters.preview_time_s * np.arange(1, self.parameters.preview_count + 1)
+            plan = self.stage.compute(time_s, q, Measurement(time_s, future_times, future, self._last_obstacles[1]))
+        if (level == DiagnosticStatus.ERROR) != self._halted:
+            self._halted = level == DiagnosticStatus.ERROR
+            self.get_logger().warning(f"t = {time_s:.3f} s: " + (text if self._halted else "camera back: planning again"))
         outgoing = self._messages(stamp_ns, time_s, plan)
         self._last_stamp_ns, self._cached = stamp_ns, outgoing
         for publisher, message in outgoing:
             publisher.publish(message)
-        self._publish_diagnostics(stamp_ns, time.perf_counter() - started, plan)
+        self._publish_diagnostics(stamp_ns, time.perf_counter() - started, plan, level, text, camera_age_s)
 
     def _messages(self, stamp_ns: int, time_s: float, plan) -> list[tuple]:
         names = self.robot.joint_names
@@ -138,12 +192,12 @@ class PlannerNode(Node):
             markers.append(marker)
         return MarkerArray(markers=markers)
 
-    def _publish_diagnostics(self, stamp_ns: int, compute_s: float, plan) -> None:
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="planner", hardware_id="avoidman")
-        status.values = [KeyValue(key="compute_time_us", value=f"{compute_s * 1e6:.1f}")]
+    def _publish_diagnostics(self, stamp_ns: int, compute_s: float, plan, level: bytes, text: str, camera_age_s: float) -> None:
+        values = [("compute_time_us", f"{compute_s * 1e6:.1f}")]
         if plan is not None:
-            status.values.append(KeyValue(key="valid_previews", value=str(int(np.count_nonzero(plan.valid)))))
-        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+            values.append(("valid_previews", str(int(np.count_nonzero(plan.valid)))))
+        values += [("camera_age_s", f"{camera_age_s:.6f}"), ("inputs_lost", ",".join(sorted(self._inputs.lost))), *self.validator.diagnostic_values()]
+        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "planner", level, text, values))
 
 
 def main(args: list[str] | None = None) -> int:

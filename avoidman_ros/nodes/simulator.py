@@ -16,6 +16,17 @@ Stepping (``stepping`` parameter):
 
 Before the first state it waits for every node in ``required_nodes`` on ``/avoidman/ready``
 (they announce once their own subscribers are matched) and for ``expected_subscribers`` of its own.
+
+Faults (``docs/reliability/faults.md``): every command is validated
+(:mod:`avoidman_ros.nodes.validation`) and rejections are counted on ``/diagnostics`` and in the
+summary (``rejected_messages``). A command with bad content (NaN/Inf, wrong length or joint
+names) for the current state *holds* the arm: that step is integrated with zero joint velocity
+(``held_steps``). A command with any other stamp is dropped. When no valid command answers a
+state within ``command_timeout_s`` (lockstep: wall time since the state was first published;
+realtime: since the newest valid command arrived), the simulator *halts*: it stops the arm
+(zero velocity, position unchanged), publishes the held state, an ERROR status
+``simulator/fault`` and the summary with ``completed`` false, ``halted`` true, ``halt_reason``
+and ``halt_time_s``, and exits.
 """
 
 from __future__ import annotations
@@ -30,7 +41,7 @@ ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.clock import Clock as RosClock, ClockType  # noqa: E402
@@ -43,7 +54,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import SimulationStage  # noqa: E402
 from avoidman_ros.core.metrics import METRICS_LABEL, EpisodeMetrics, StepSample  # noqa: E402
-from avoidman_ros.nodes import graph, messages  # noqa: E402
+from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
 
 STEPPING_MODES = ("lockstep", "realtime")
 
@@ -83,6 +94,9 @@ class SimulatorNode(Node):
             "progress_interval_s", 0.0,
             graph.descriptor("print 'progress k N' lines this often (0: never)", ParameterType.PARAMETER_DOUBLE, floating_point_range=(0.0, 60.0)),
         )
+        self.command_timeout_s = graph.declare_seconds(
+            self, "command_timeout_s", 6.0, "halt the arm when no valid command arrives for this wall time", 0.01
+        )
         self.stepping: str = self.get_parameter("stepping").value
         if self.stepping not in STEPPING_MODES:
             raise graph.NodeConfigurationError(f"parameter 'stepping': expected one of {', '.join(STEPPING_MODES)}, got '{self.stepping}'")
@@ -116,12 +130,17 @@ class SimulatorNode(Node):
         self.create_subscription(JointState, graph.JOINT_COMMAND, self.on_command, graph.COMMAND_QOS)
         self.create_subscription(String, graph.READY, self.on_ready, graph.LATCHED_QOS)
 
+        self.validator = validation.MessageValidator(self.get_logger())
+        self.held_steps = 0
+        self.halt_reason: str | None = None
+        self.state_first_sent_wall = 0.0
+        self.latest_command_wall = 0.0
         self.steady_clock = RosClock(clock_type=ClockType.STEADY_TIME)
         self.ready_nodes: set[str] = set()
         self.started = False
         self.finished = False
         self.step_index = 0
-        self.state_stamp_ns = 0
+        self.state_stamp_ns = -1  # nothing published yet
         self.last_sent_wall = 0.0
         self.resends = 0
         self.wall_started = 0.0
@@ -147,6 +166,7 @@ class SimulatorNode(Node):
         self.start_timer.cancel()
         self.get_logger().info(f"all nodes ready ({', '.join(sorted(self.ready_nodes))}): stepping ({self.stepping})")
         self.wall_started = time.perf_counter()
+        self.latest_command_wall = self.wall_started
         self.publish_scene_markers(0)
         self.publish_state()
         if self.stepping == "lockstep":
@@ -159,13 +179,21 @@ class SimulatorNode(Node):
 
     def publish_state(self) -> None:
         q = self.stage.simulator.q
-        self.state_stamp_ns = encoding.time_to_nanoseconds(self.stage.simulator.time_s)
+        stamp_ns = encoding.time_to_nanoseconds(self.stage.simulator.time_s)
+        self.last_sent_wall = time.perf_counter()
+        if stamp_ns != self.state_stamp_ns:
+            self.state_first_sent_wall = self.last_sent_wall
+        self.state_stamp_ns = stamp_ns
         self.clock_publisher.publish(Clock(clock=messages.time_message(self.state_stamp_ns)))
         self.state_publisher.publish(messages.joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
-        self.last_sent_wall = time.perf_counter()
 
     def resend_if_unanswered(self) -> None:
-        if not self.finished and time.perf_counter() - self.last_sent_wall > self.resend_timeout_s:
+        if self.finished:
+            return
+        now = time.perf_counter()
+        if now - self.state_first_sent_wall > self.command_timeout_s:
+            self.halt(f"no valid command for the state at t = {self.stage.simulator.time_s:.3f} s within command_timeout_s = {self.command_timeout_s} s")
+        elif now - self.last_sent_wall > self.resend_timeout_s:
             self.resends += 1
             self.publish_state()
 
@@ -173,19 +201,43 @@ class SimulatorNode(Node):
 
     def on_command(self, message: JointState) -> None:
         stamp_ns = messages.time_nanoseconds(message.header.stamp)
-        command = np.array(message.velocity, dtype=float)
+        content = validation.check_joint_vector(message.name, message.velocity, self.robot.joint_names, "velocity")
         if self.stepping == "realtime":
-            if stamp_ns > self.latest_command_stamp_ns:
-                self.latest_command, self.latest_command_stamp_ns = command, stamp_ns
+            # Realtime answers may lag the newest state; they must not go back in time or ahead.
+            answered_ns = self.latest_command_stamp_ns if self.latest_command_stamp_ns >= 0 else None
+            if not self.validator.accept(graph.JOINT_COMMAND, content or validation.check_stamp(stamp_ns, answered_ns, None) or self._future(stamp_ns)):
+                if content is not None and stamp_ns >= self.latest_command_stamp_ns:
+                    self.latest_command, self.latest_command_stamp_ns = np.zeros(self.robot.nq), stamp_ns  # hold
+                    self.latest_command_wall = time.perf_counter()
+                return
+            self.latest_command, self.latest_command_stamp_ns = np.array(message.velocity, dtype=float), stamp_ns
+            self.latest_command_wall = time.perf_counter()
             return
-        if not self.started or self.finished or stamp_ns != self.state_stamp_ns:
-            return  # a duplicate answer to an earlier state
-        self.advance(command)
+        if not self.started or self.finished:
+            return
+        if stamp_ns < self.state_stamp_ns:
+            stamp = validation.Problem("stale_stamp", f"command for t = {stamp_ns * 1e-9:.6f} s, state is t = {self.state_stamp_ns * 1e-9:.6f} s")
+        else:
+            stamp = self._future(stamp_ns)
+        if not self.validator.accept(graph.JOINT_COMMAND, content or stamp):
+            if content is not None and stamp is None:
+                self.held_steps += 1
+                self.advance(np.zeros(self.robot.nq))  # hold: a bad command must not move the arm
+            return
+        self.advance(np.array(message.velocity, dtype=float))
+
+    def _future(self, stamp_ns: int) -> validation.Problem | None:
+        if stamp_ns > self.state_stamp_ns:
+            return validation.Problem("future_stamp", f"command for t = {stamp_ns * 1e-9:.6f} s, state is t = {self.state_stamp_ns * 1e-9:.6f} s")
+        return None
 
     def on_tick(self) -> None:
         if self.finished:
             return
         now = time.perf_counter()
+        if now - self.latest_command_wall > self.command_timeout_s:
+            self.halt(f"no valid command within command_timeout_s = {self.command_timeout_s} s (realtime)")
+            return
         if now - self.next_tick_wall > 0.5 * self.step_s:
             self.missed_deadlines += 1
         self.next_tick_wall += self.step_s
@@ -206,18 +258,18 @@ class SimulatorNode(Node):
         metrics.layout.dim = [MultiArrayDimension(label=METRICS_LABEL, size=len(metrics.data), stride=len(metrics.data))]
         self.metrics_publisher.publish(metrics)
         if step.collisions:
-            status = DiagnosticStatus(level=DiagnosticStatus.ERROR, name="simulator/collision", hardware_id="avoidman")
-            status.message = f"links {sorted({event.link for event in step.collisions})} in contact"
-            status.values = [KeyValue(key=f"link{e.link}_depth_m", value=f"{e.depth_m:.6f}") for e in step.collisions]
-            self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[status]))
+            self.diagnostics_publisher.publish(messages.diagnostics(
+                stamp_ns, "simulator/collision", DiagnosticStatus.ERROR,
+                f"links {sorted({event.link for event in step.collisions})} in contact",
+                [(f"link{e.link}_depth_m", f"{e.depth_m:.6f}") for e in step.collisions],
+            ))
         self.publish_scene_markers(stamp_ns)
         self.report_progress()
         if self.step_index >= self.stage.step_count:
             self.finish()
             return
-        timing = DiagnosticStatus(level=DiagnosticStatus.OK, name="simulator", hardware_id="avoidman")
-        timing.values = [KeyValue(key="compute_time_us", value=f"{(time.perf_counter() - started) * 1e6:.1f}")]
-        self.diagnostics_publisher.publish(DiagnosticArray(header=messages.header(stamp_ns, ""), status=[timing]))
+        values = [("compute_time_us", f"{(time.perf_counter() - started) * 1e6:.1f}"), ("held_steps", str(self.held_steps)), *self.validator.diagnostic_values()]
+        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "simulator", DiagnosticStatus.OK, "", values))
         self.publish_state()
 
     def report_progress(self) -> None:
@@ -239,11 +291,27 @@ class SimulatorNode(Node):
         scene.markers.append(arm)
         self.markers_publisher.publish(scene)
 
+    def halt(self, reason: str) -> None:
+        """Stop the arm where it is, report the fault and end the episode (not completed)."""
+        self.halt_reason = reason
+        self.stage.simulator.velocity = np.zeros(self.robot.nq)
+        self.publish_state()
+        self.get_logger().error(f"halted: {reason}")
+        values = [("halt_time_s", f"{self.stage.simulator.time_s:.6f}"), ("held_steps", str(self.held_steps)), *self.validator.diagnostic_values()]
+        self.diagnostics_publisher.publish(messages.diagnostics(self.state_stamp_ns, "simulator/fault", DiagnosticStatus.ERROR, f"halted: {reason}", values))
+        self.finish()
+
     def finish(self) -> None:
         self.finished = True
-        summary = self.metrics.compute_summary(True, time.perf_counter() - self.wall_started)
+        summary = self.metrics.compute_summary(self.halt_reason is None, time.perf_counter() - self.wall_started)
         summary["stepping"] = self.stepping
         summary["resent_states"] = self.resends
+        summary["halted"] = self.halt_reason is not None
+        if self.halt_reason is not None:
+            summary["halt_reason"] = self.halt_reason
+            summary["halt_time_s"] = self.stage.simulator.time_s
+        summary["held_steps"] = self.held_steps
+        summary["rejected_messages"] = dict(self.validator.counts)
         if self.stepping == "realtime":
             summary["missed_deadlines"] = self.missed_deadlines
             summary["stale_commands"] = self.stale_commands
