@@ -139,3 +139,49 @@ def test_graph_rejects_bad_messages_and_the_episode_is_unchanged(network, tmp_pa
     # Logged once per kind (the rate limit keeps the repeats of a kind within 10 s silent).
     log = run.log_text("controller")
     assert [log.count(f" message ({kind}): ") for kind in REJECTION_KINDS] == [1] * len(REJECTION_KINDS)
+
+
+def test_validator_counts_every_rejection_and_logs_each_kind_once_per_interval():
+    from avoidman_ros.nodes.validation import MessageValidator, Problem
+
+    class Logger:
+        def __init__(self) -> None:
+            self.lines: list[str] = []
+
+        def warning(self, text: str) -> None:
+            self.lines.append(text)
+
+    now = [0.0]
+    logger = Logger()
+    validator = MessageValidator(logger, log_interval_s=10.0, wall_clock_s=lambda: now[0])
+    assert validator.accept("/t", None)
+    for _ in range(5):
+        assert not validator.accept("/t", Problem("non_finite", "x"))
+    assert not validator.accept("/t", Problem("stale_stamp", "y"))
+    now[0] = 10.5
+    assert not validator.accept("/t", Problem("non_finite", "x"))
+    assert validator.counts["non_finite"] == 6 and validator.counts["stale_stamp"] == 1 and validator.total == 7
+    assert len(logger.lines) == 3 and "(4 more of this kind since the last report)" in logger.lines[2]
+
+
+def test_stamped_inputs_lose_a_silent_input_after_the_wait_and_recover_on_a_fresh_one():
+    now = [0.0]
+    inputs = graph.StampedInputs(("state", "plan"), wait_timeout_s=1.0, wall_clock_s=lambda: now[0])
+    inputs.put("state", 0, "q0")
+    inputs.put("plan", 0, "p0")
+    assert inputs.pop_complete() == (0, {"state": "q0", "plan": "p0"})
+    inputs.put("state", 1, "q1")
+    now[0] = 1.0
+    assert inputs.pop_complete() is None  # still waiting
+    now[0] = 1.01
+    assert inputs.pop_complete() == (1, {"state": "q1"}) and inputs.lost == {"plan"}
+    inputs.put("state", 2, "q2")
+    assert inputs.pop_complete() == (2, {"state": "q2"})  # at once: the plan is lost
+    inputs.put("plan", 1, "late")  # older than the answered state: no recovery
+    assert inputs.lost == {"plan"}
+    inputs.put("plan", 2, "p2")
+    assert inputs.lost == set()
+    inputs.put("state", 3, "q3")
+    assert inputs.pop_complete() is None  # waits for the plan again
+    inputs.put("plan", 3, "p3")
+    assert inputs.pop_complete() == (3, {"state": "q3", "plan": "p3"})
