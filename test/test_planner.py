@@ -9,9 +9,11 @@ import copy
 import itertools
 import math
 
+import numba
 import numpy as np
 import pytest
 
+from avoidman_ros.core import planner as planner_module
 from avoidman_ros.core.amsip import AmsipEvaluator
 from avoidman_ros.core.geometry import Box, Sphere
 from avoidman_ros.core.ik import PlanarRedundancy
@@ -413,6 +415,56 @@ def test_compiled_breeding_follows_the_operators_draw_for_draw(periodic, branch_
     np.testing.assert_array_equal(ga.parameters, expected)
     np.testing.assert_array_equal(ga.branches, np.concatenate([branches[elites], child_branches, immigrant_branches]))
     assert twin.random() == ga.rng.random()  # the same number of draws
+
+
+@numba.njit
+def compiled_draws(core, head, count):
+    """Draws through the planner's PCG64 kernels, in the order of numpy_draws below."""
+    integers = np.empty(count, dtype=np.int64)
+    doubles = np.empty(count)
+    shifted = np.empty(count, dtype=np.int64)
+    normals = np.empty(count)
+    single = np.empty(count, dtype=np.int64)
+    for i in range(count):
+        integers[i] = planner_module._next_bounded(core, head, 0, 64)
+    for i in range(count):
+        doubles[i] = planner_module._next_double(core)
+    for i in range(count):
+        shifted[i] = planner_module._next_bounded(core, head, 1, 8)
+    for i in range(count):
+        normals[i] = planner_module._next_standard_normal(core)
+    for i in range(count):
+        single[i] = planner_module._next_bounded(core, head, 0, 1)  # one value: draws nothing
+    return integers, doubles, shifted, normals, single
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_pcg64_draws_equal_numpy_generator_draws(seed):
+    """The kernels' PCG64 stream is numpy's: integers (with the buffered half), doubles, normals."""
+    generator, twin = np.random.default_rng(seed), np.random.default_rng(seed)
+    if seed % 2:  # an odd number of 32-bit draws leaves a buffered half in the state
+        generator.integers(0, 5, size=3)
+        twin.integers(0, 5, size=3)
+    core, head = planner_module._pcg64_state_views(generator)
+    count = 20000 if seed == 0 else 500  # 20000 normals reach the ziggurat's tail and wedges
+    drawn = compiled_draws(core, head, count)
+    expected = (
+        twin.integers(0, 64, size=count),
+        twin.random(count),
+        twin.integers(1, 8, size=count),
+        twin.standard_normal(count),
+        twin.integers(0, 1, size=count),
+    )
+    for got, want in zip(drawn, expected):
+        np.testing.assert_array_equal(got, want)
+    # The generator's state moved exactly as the twin's (both 64- and 32-bit streams).
+    assert generator.integers(0, 2**31, size=3).tolist() == twin.integers(0, 2**31, size=3).tolist()
+    assert generator.random() == twin.random()
+
+
+def test_ga_needs_a_pcg64_generator():
+    with pytest.raises(TypeError, match="PCG64"):
+        make_ga(rng=np.random.Generator(np.random.MT19937(0)))
 
 
 def test_evaluator_is_reused_for_equal_obstacles_and_rebuilt_for_changed_ones(planar_robot):

@@ -25,12 +25,18 @@ No rclpy here. Angles in rad, lengths in m, times in s.
 from __future__ import annotations
 
 import abc
+import ctypes
 import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba.np.random._constants import fi_double as _ZIGGURAT_F
+from numba.np.random._constants import ki_double as _ZIGGURAT_K
+from numba.np.random._constants import wi_double as _ZIGGURAT_W
+from numba.np.random._constants import ziggurat_nor_inv_r as _ZIGGURAT_INVERSE_R
+from numba.np.random._constants import ziggurat_nor_r as _ZIGGURAT_R
 
 from avoidman_ros.core.amsip import AmsipEvaluator
 from avoidman_ros.core.compiled import kernel
@@ -181,6 +187,122 @@ class PlannedPath:
             return np.zeros(n)
         k = int(np.searchsorted(times, time_s, side="right")) - 1
         return (self.configurations[k + 1] - self.configurations[k]) / (times[k + 1] - times[k])
+
+
+# ==============================================================================================
+# Compiled draws from numpy's PCG64 stream. A Generator call costs 1–5 µs whatever its size (the
+# GA made ten per population and period, a third of its time), so the kernels draw themselves,
+# on the generator's own state: the same numbers, in the same order, as the numpy calls they
+# replace (PCG64 XSL-RR, numpy's next_uint32 buffering, Lemire's bounded integers and the
+# ziggurat normals of numpy/random/src/distributions, tables from numba's port of them).
+# ==============================================================================================
+
+_MASK_32 = np.uint64(0xFFFFFFFF)
+#: PCG_DEFAULT_MULTIPLIER_128 = 2^64 · high + low.
+_PCG_MULTIPLIER_HIGH = np.uint64(2549297995355413924)
+_PCG_MULTIPLIER_LOW = np.uint64(4865540595714422341)
+
+
+def _pcg64_state_views(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Arrays aliasing the C state of a PCG64 generator (valid while the generator lives).
+
+    Returns:
+        Tuple ``(core, head)``: ``core`` = ``(4,)`` uint64 (state low, state high, increment
+        low, increment high) of ``pcg64_random_t``; ``head`` = ``(4,)`` uint32 of
+        ``pcg64_state`` (pointer halves, ``has_uint32``, ``uinteger``: the buffered half draw).
+    """
+    if type(rng.bit_generator) is not np.random.PCG64:
+        raise TypeError(f"the GA needs a PCG64 generator (np.random.default_rng), got {type(rng.bit_generator).__name__}")
+    address = rng.bit_generator.ctypes.state_address
+    head = np.ctypeslib.as_array((ctypes.c_uint32 * 4).from_address(address))
+    pointer = int(np.ctypeslib.as_array((ctypes.c_uint64 * 1).from_address(address))[0])
+    core = np.ctypeslib.as_array((ctypes.c_uint64 * 4).from_address(pointer))
+    return core, head
+
+
+@kernel
+def _multiply_high(a: np.uint64, b: np.uint64) -> np.uint64:
+    """High 64 bits of the 128-bit product a · b."""
+    a_low, a_high = a & _MASK_32, a >> np.uint64(32)
+    b_low, b_high = b & _MASK_32, b >> np.uint64(32)
+    cross = ((a_low * b_low) >> np.uint64(32)) + ((a_high * b_low) & _MASK_32) + a_low * b_high
+    return ((a_high * b_low) >> np.uint64(32)) + (cross >> np.uint64(32)) + a_high * b_high
+
+
+@kernel
+def _next_uint64(core: np.ndarray) -> np.uint64:
+    """PCG64 (numpy's pcg64_random_r): state ← state · M + inc (mod 2^128), XSL-RR output."""
+    state_low, state_high = core[0], core[1]
+    low = state_low * _PCG_MULTIPLIER_LOW
+    high = _multiply_high(state_low, _PCG_MULTIPLIER_LOW) + state_low * _PCG_MULTIPLIER_HIGH + state_high * _PCG_MULTIPLIER_LOW
+    new_low = low + core[2]
+    new_high = high + core[3] + (np.uint64(1) if new_low < low else np.uint64(0))
+    core[0], core[1] = new_low, new_high
+    value = new_high ^ new_low
+    rotation = new_high >> np.uint64(58)
+    return (value >> rotation) | (value << ((np.uint64(64) - rotation) & np.uint64(63)))
+
+
+@kernel
+def _next_uint32(core: np.ndarray, head: np.ndarray) -> np.uint64:
+    """numpy's pcg64_next32: the low half of a 64-bit draw, the high half kept for the next call."""
+    if head[2] != 0:
+        head[2] = np.uint32(0)
+        return np.uint64(head[3])
+    value = _next_uint64(core)
+    head[2] = np.uint32(1)
+    head[3] = np.uint32(value >> np.uint64(32))
+    return value & _MASK_32
+
+
+@kernel
+def _next_double(core: np.ndarray) -> float:
+    """Uniform [0, 1) double of ``Generator.random``: 53 high bits of a 64-bit draw."""
+    return float(_next_uint64(core) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@kernel
+def _next_bounded(core: np.ndarray, head: np.ndarray, low: int, high: int) -> int:
+    """One ``Generator.integers(low, high)`` draw, high − low ≤ 2^32 − 1 (Lemire, 32-bit).
+
+    A range of one value draws nothing (as numpy).
+    """
+    span = np.uint64(high - low - 1)
+    if span == np.uint64(0):
+        return low
+    excluded = span + np.uint64(1)
+    product = _next_uint32(core, head) * excluded
+    leftover = product & _MASK_32
+    if leftover < excluded:
+        threshold = (_MASK_32 - span) % excluded
+        while leftover < threshold:
+            product = _next_uint32(core, head) * excluded
+            leftover = product & _MASK_32
+    return low + np.int64(product >> np.uint64(32))
+
+
+@kernel
+def _next_standard_normal(core: np.ndarray) -> float:
+    """One ``Generator.standard_normal`` draw (numpy's 256-layer ziggurat)."""
+    while True:
+        bits = _next_uint64(core)
+        layer = np.int64(bits & np.uint64(0xFF))
+        bits = bits >> np.uint64(8)
+        magnitude = (bits >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
+        x = float(magnitude) * _ZIGGURAT_W[layer]
+        if bits & np.uint64(1):
+            x = -x
+        if magnitude < _ZIGGURAT_K[layer]:
+            return x  # 99.3 % of the draws
+        if layer == 0:
+            while True:
+                # Tail beyond r, with 1 − U (no log 0), as numpy.
+                xx = -_ZIGGURAT_INVERSE_R * np.log1p(-_next_double(core))
+                yy = -np.log1p(-_next_double(core))
+                if yy + yy > xx * xx:
+                    return -(_ZIGGURAT_R + xx) if (magnitude >> np.uint64(8)) & np.uint64(1) else _ZIGGURAT_R + xx
+        elif (_ZIGGURAT_F[layer - 1] - _ZIGGURAT_F[layer]) * _next_double(core) + _ZIGGURAT_F[layer] < np.exp(-0.5 * x * x):
+            return x
 
 
 # ==============================================================================================
@@ -350,7 +472,7 @@ def _breed_offspring(
     branch_count: int,
     constants: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Offspring of one generation from pre-drawn random numbers (see ``_breed``).
+    """Offspring of one generation from pre-drawn random numbers (see :func:`_advance_population`).
 
     Args:
         parameters: ``(P, d)`` evaluated population.
@@ -405,7 +527,7 @@ def _breed_offspring(
         for k in range(1, d):
             rest += difference[k] * difference[k]
         squared = difference[0] * difference[0] + rest if d > 1 else difference[0] * difference[0]
-        # BLX-α with mating restriction (same branch, within mating_radius), as in ``_breed``.
+        # BLX-α with mating restriction (same branch, within mating_radius), as in :meth:`OneStepGeneticAlgorithm.advance`.
         mates = branches[first] == branches[second] and np.sqrt(squared) <= mating_radius
         crossing = uniforms[crossing_offset + child] < crossover_rate and mates
         any_mutation = False
@@ -424,6 +546,113 @@ def _breed_offspring(
             child_branches[child] = (child_branches[child] + shifts[child]) % branch_count
     return children, child_branches
 
+
+
+@kernel
+def _advance_population(
+    core: np.ndarray,
+    head: np.ndarray,
+    parameters: np.ndarray,
+    branches: np.ndarray,
+    fitness: np.ndarray,
+    feasible: np.ndarray,
+    niche_radius: float,
+    elite_count: int,
+    bounds: np.ndarray,
+    periodic: bool,
+    branch_count: int,
+    constants: np.ndarray,
+    tournament_size: int,
+    immigrant_count: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One generation after the evaluation: clearing, ranks, then the next population.
+
+    Next population = elites, offspring (:func:`_breed_offspring`), immigrants. The draws are
+    those the numpy version made, in its order: tournament contenders ``integers(0, P, (2, C,
+    T))``; blend, crossing and mutation doubles (2 C d + C); forced genes ``integers(0, d, C)``;
+    ``normal(0, 1, (C, d))``; with several branches the jump doubles (C) and shifts
+    ``integers(1, branch_count, C)``; immigrants ``lower + width · random((I, d))`` and
+    ``integers(0, branch_count, I)``.
+
+    Args:
+        core, head: :func:`_pcg64_state_views` of the generator (advanced in place).
+        parameters, branches: ``(P, d)``, ``(P,)`` int64 the evaluated population.
+        fitness: ``(P,)`` fitness (NaN counts as −inf).
+        feasible: ``(P,)`` bool.
+        niche_radius: Clearing radius.
+        elite_count: Most feasible niche winners kept.
+        bounds, periodic, branch_count, constants: As in :func:`_breed_offspring`.
+        tournament_size: T.
+        immigrant_count: I.
+
+    Returns:
+        Tuple ``(winners, feasible_winners, parameters, branches, keep_priority)``: the niche
+        winners and the feasible ones (best first) of the evaluated population, then the next
+        population and its replacement priority for :meth:`OneStepGeneticAlgorithm.inject`
+        (elites E..1, then 0).
+    """
+    cleaned = fitness.copy()
+    for index in range(cleaned.shape[0]):
+        if np.isnan(cleaned[index]):
+            cleaned[index] = -np.inf
+    winners, ranks = _clear_niches(parameters, branches, cleaned, feasible, bounds[2], periodic, niche_radius)
+    feasible_count = 0
+    for index in winners:
+        feasible_count += feasible[index]
+    feasible_winners = np.empty(feasible_count, dtype=np.int64)
+    position = 0
+    for index in winners:
+        if feasible[index]:
+            feasible_winners[position] = index
+            position += 1
+    elites = feasible_winners[: min(elite_count, feasible_count)]
+
+    size, d = parameters.shape
+    elite_count = elites.shape[0]
+    offspring_count = size - elite_count - immigrant_count
+    contenders = np.empty((2, offspring_count, tournament_size), dtype=np.int64)
+    for side in range(2):
+        for child in range(offspring_count):
+            for slot in range(tournament_size):
+                contenders[side, child, slot] = _next_bounded(core, head, 0, size)
+    uniforms = np.empty(2 * offspring_count * d + offspring_count)
+    for position in range(uniforms.shape[0]):
+        uniforms[position] = _next_double(core)
+    forced_gene = np.empty(offspring_count, dtype=np.int64)
+    for child in range(offspring_count):
+        forced_gene[child] = _next_bounded(core, head, 0, d)
+    noise = np.empty((offspring_count, d))
+    for child in range(offspring_count):
+        for k in range(d):
+            noise[child, k] = 0.0 + 1.0 * _next_standard_normal(core)  # normal(loc=0, scale=1)
+    jump_draws = np.zeros(offspring_count)
+    shifts = np.zeros(offspring_count, dtype=np.int64)
+    if branch_count > 1:
+        for child in range(offspring_count):
+            jump_draws[child] = _next_double(core)
+        for child in range(offspring_count):
+            shifts[child] = _next_bounded(core, head, 1, branch_count)
+    children, child_branches = _breed_offspring(
+        parameters, branches, ranks, contenders, uniforms, forced_gene, noise, jump_draws, shifts,
+        bounds, periodic, branch_count, constants,
+    )
+    new_parameters = np.empty((size, d))
+    new_branches = np.empty(size, dtype=np.int64)
+    keep_priority = np.zeros(size)
+    for row in range(elite_count):
+        new_parameters[row] = parameters[elites[row]]
+        new_branches[row] = branches[elites[row]]
+        keep_priority[row] = float(elite_count - row)
+    for child in range(offspring_count):
+        new_parameters[elite_count + child] = children[child]
+        new_branches[elite_count + child] = child_branches[child]
+    first_immigrant = elite_count + offspring_count
+    for row in range(immigrant_count):
+        for k in range(d):
+            new_parameters[first_immigrant + row, k] = bounds[0, k] + bounds[2, k] * _next_double(core)
+    for row in range(immigrant_count):
+        new_branches[first_immigrant + row] = _next_bounded(core, head, 0, branch_count)
+    return winners, feasible_winners, new_parameters, new_branches, keep_priority
 
 
 @kernel
@@ -682,6 +911,8 @@ class OneStepGeneticAlgorithm:
         self.settings = settings
         self.periodic = bool(periodic)
         self.rng = np.random.default_rng(0) if rng is None else rng
+        self._random_state_of = None
+        self._random_state()  # a PCG64 generator is required (TypeError otherwise)
         self._width = self.parameter_upper - self.parameter_lower
         # Arguments of _breed_offspring computed once (the settings are frozen).
         self._bounds = np.stack(
@@ -786,6 +1017,16 @@ class OneStepGeneticAlgorithm:
     ) -> list[Peak]:
         """Complete one generation from the evaluation of the current population (tell).
 
+        Clearing and ranks as :meth:`compute_clearing`; then the next population = elites, then
+        offspring, then immigrants. Offspring: tournament selection on the ranks (scale-free:
+        AMSIP magnitudes differ between robots); BLX-α blend along the (wrapped) segment between
+        the parents with mating restriction (only parents of the same branch within
+        mating_radius mate, since a blend of two different peaks usually lands in a valley
+        between them); Gaussian mutation per gene, one gene forced in a child that would
+        otherwise be a clone (cleared at once, a wasted evaluation); branch mutation, a jump to
+        another branch (same parameters, other IK solution). All in one compiled call
+        (:func:`_advance_population`), which draws from :attr:`rng` itself.
+
         Args:
             fitness: ``(P,)`` fitness of :attr:`parameters` / :attr:`branches`.
             feasible: ``(P,)`` bool; infeasible individuals are never peaks nor elites.
@@ -797,13 +1038,30 @@ class OneStepGeneticAlgorithm:
         """
         settings = self.settings
         size = settings.population_size
-        fitness = np.asarray(fitness, dtype=float).reshape(size)
-        feasible = np.asarray(feasible, dtype=bool).reshape(size)
-        winners, ranks = self.compute_clearing(self.parameters, self.branches, fitness, feasible)
-        feasible_winners = winners[feasible[winners]]
+        fitness = np.ascontiguousarray(fitness, dtype=float).reshape(size)
+        feasible = np.ascontiguousarray(feasible, dtype=bool).reshape(size)
+        core, head = self._random_state()
+        parameters, branches = self.parameters, self.branches
+        # Clearing, then elites + offspring + immigrants (see _advance_population), in one kernel.
+        winners, feasible_winners, self.parameters, self.branches, self._keep_priority = _advance_population(
+            core,
+            head,
+            np.ascontiguousarray(parameters),
+            np.ascontiguousarray(branches),
+            fitness,
+            feasible,
+            float(settings.niche_radius),
+            settings.elite_count,
+            self._bounds,
+            self.periodic,
+            self.branch_count,
+            self._breed_constants,
+            settings.tournament_size,
+            settings.immigrant_count,
+        )
         # One gathered copy per payload; each peak holds a row of it (no copy per peak).
         chosen = feasible_winners[: settings.peak_count]
-        chosen_parameters = self.parameters[chosen]
+        chosen_parameters = parameters[chosen]
         chosen_configurations = None if configurations is None else np.asarray(configurations, dtype=float)[chosen]
         chosen_fitness = fitness[chosen].tolist()
         chosen_amsip = chosen_fitness if amsip is None else np.asarray(amsip, dtype=float)[chosen].tolist()
@@ -815,64 +1073,20 @@ class OneStepGeneticAlgorithm:
                 configuration=None if chosen_configurations is None else chosen_configurations[k],
                 amsip=chosen_amsip[k],
             )
-            for k, branch in enumerate(self.branches[chosen].tolist())
+            for k, branch in enumerate(branches[chosen].tolist())
         ]
         self.last_fitness = fitness.copy()
         self.last_feasible = feasible.copy()
-        self.last_winners = winners.copy()
-        self._breed(ranks, feasible_winners)
+        self.last_winners = winners
         self.generation += 1
         return peaks
 
-    def _breed(self, ranks: np.ndarray, feasible_winners: np.ndarray) -> None:
-        """Next population = elites, then offspring, then immigrants.
-
-        Offspring: tournament selection on the ranks (scale-free: AMSIP magnitudes differ between
-        robots); BLX-α blend along the (wrapped) segment between the parents with mating
-        restriction (only parents of the same branch within mating_radius mate, since a blend of
-        two different peaks usually lands in a valley between them); Gaussian mutation per gene,
-        one gene forced in a child that would otherwise be a clone (cleared at once, a wasted
-        evaluation); branch mutation, a jump to another branch (same parameters, other IK
-        solution). The arithmetic is :func:`_breed_offspring`; the random numbers are drawn here,
-        in the generator's order (one ``random`` call stands for the former ``uniform`` blend,
-        crossing and mutation draws, which consume the same doubles in the same order).
-        """
-        settings = self.settings
-        size = settings.population_size
-        d = self.parameter_dimension
-        rng = self.rng
-        elites = feasible_winners[: settings.elite_count]
-        offspring_count = size - elites.size - settings.immigrant_count
-        contenders = rng.integers(0, size, size=(2, offspring_count, settings.tournament_size))
-        uniforms = rng.random(2 * offspring_count * d + offspring_count)
-        forced_gene = rng.integers(0, d, size=offspring_count)
-        noise = rng.normal(0.0, 1.0, size=(offspring_count, d))
-        if self.branch_count > 1:
-            jump_draws = rng.random(offspring_count)
-            shifts = rng.integers(1, self.branch_count, size=offspring_count)
-        else:
-            jump_draws, shifts = np.zeros(0), np.zeros(0, dtype=np.int64)
-        children, child_branches = _breed_offspring(
-            self.parameters,
-            self.branches,
-            ranks,
-            contenders,
-            uniforms,
-            forced_gene,
-            noise,
-            jump_draws,
-            shifts,
-            self._bounds,
-            self.periodic,
-            self.branch_count,
-            self._breed_constants,
-        )
-        immigrants, immigrant_branches = self._sample(settings.immigrant_count)
-        self.parameters = np.concatenate([self.parameters[elites], children, immigrants], axis=0)
-        self.branches = np.concatenate([self.branches[elites], child_branches, immigrant_branches])
-        self._keep_priority = np.concatenate(
-            [np.arange(elites.size, 0, -1, dtype=float), np.zeros(offspring_count + settings.immigrant_count)]
-        )
+    def _random_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """State views of :attr:`rng` for the kernels (rebuilt if the generator was replaced)."""
+        if self._random_state_of is not self.rng:
+            self._random_views = _pcg64_state_views(self.rng)
+            self._random_state_of = self.rng
+        return self._random_views
 
     def inject(self, parameters: np.ndarray, branches: np.ndarray) -> np.ndarray:
         """Replace the worst pending individuals by given ones (evaluated at the next generation).
