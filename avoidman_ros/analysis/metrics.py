@@ -26,7 +26,10 @@ from avoidman_ros.analysis.bag_run import TIMED_NODES, BagRun
 from avoidman_ros.core.metrics import EpisodeMetrics
 
 #: Keys of the recorded summary that are not per-step metrics and are passed through.
-PASSED_THROUGH = ("stepping", "resent_states", "missed_deadlines", "stale_commands")
+PASSED_THROUGH = (
+    "stepping", "resent_states", "missed_deadlines", "stale_commands",
+    "halted", "halt_reason", "halt_time_s", "held_steps", "rejected_messages",
+)
 
 
 def compute_episode_summary(run: BagRun) -> dict:

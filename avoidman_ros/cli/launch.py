@@ -38,6 +38,7 @@ from avoidman_ros.cli.common import (
     parse_seed,
 )
 from avoidman_ros.core.controllers import CONTROLLER_MODES
+from avoidman_ros.core.episode import warm_up_kernels
 from avoidman_ros.core.metrics import format_summary
 from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
 
@@ -313,6 +314,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             allow_unicode=True,
         )
     )
+    # One process fills numba's disk cache before the nodes start, so that they load the kernels
+    # instead of each compiling them at once on the same 2 cores.
+    warm_up_kernels(scenario, arguments.mode, arguments.seed)
     nodes = NodeProcesses()
     progress = TerminalProgress(f"{scenario.name}/{arguments.mode} (graph)")
     started = time.perf_counter()

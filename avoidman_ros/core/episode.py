@@ -14,6 +14,7 @@ Order within step k (time t_k = k·h):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -309,6 +310,27 @@ class SimulationStage:
         """Integrate one step and sample the arm."""
         step = self.simulator.step(command)
         return step, self.monitor.compute_sample(step)
+
+
+#: Steps of the episode :func:`warm_up_kernels` runs.
+WARM_UP_STEPS = 3
+
+
+def warm_up_kernels(scenario: Scenario, mode: str, seed: int = 0) -> None:
+    """Compile, or load from numba's disk cache, every kernel an episode of ``scenario`` in ``mode`` calls.
+
+    Runs the first :data:`WARM_UP_STEPS` steps in-process with the same inputs' types, so each
+    compiled kernel (:mod:`avoidman_ros.core.compiled`) is specialised before the real episode.
+    Nodes call this before they announce themselves ready: otherwise their first step would pay the
+    compilation (seconds on a cold cache), the wall-clock input timeouts of lockstep could expire
+    and the run would no longer be deterministic. The offline path of ``path_planning`` is not
+    computed here (its controller steps as ``local``; the node computes the path before ready).
+    """
+    step_s = scenario.simulation.step_s
+    short = dataclasses.replace(
+        scenario, simulation=dataclasses.replace(scenario.simulation, duration_s=WARM_UP_STEPS * step_s)
+    )
+    run_episode(short, "local" if mode == "path_planning" else mode, seed)
 
 
 def run_episode(

@@ -29,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String
 
 from avoidman_ros.core.configuration import MAXIMUM_SEED, ConfigurationError, load_yaml_mapping
+from avoidman_ros.core.episode import warm_up_kernels
 from avoidman_ros.core.scenario import Scenario, load_scenario
 
 # Topic names (README "Topics" documents each with type, QoS, publisher and subscribers).
@@ -209,6 +210,8 @@ class ScenarioParameters:
         if self.mode not in self.scenario.modes:
             raise NodeConfigurationError(f"parameter 'mode': unknown mode '{self.mode}'; expected one of {', '.join(self.scenario.modes)}")
         self.seed: int = int(node.get_parameter("seed").value)
+        # Compile the kernels before the node can announce itself ready (see warm_up_kernels).
+        warm_up_kernels(self.scenario, self.mode, self.seed)
 
 
 class Readiness:
