@@ -128,6 +128,17 @@ def test_compiled_finalise_equals_wrap_into_limits_bit_for_bit(reference):
     np.testing.assert_array_equal(solution.reachable, reachable_expected)
 
 
+def test_compiled_planar_parameters_equal_numpy_wrapping_bit_for_bit():
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-20.0, 20.0, size=(500, 4))
+    special = [np.pi, -np.pi, 0.0, -0.0, 3 * np.pi, -3 * np.pi, 2 * np.pi, 1e-300, -1e-300, 1e6]
+    q[: len(special)] = np.array(special)[:, None]
+    parameters, branches = PlanarRedundancy(np.ones(4)).compute_parameters(q)
+    np.testing.assert_array_equal(parameters, wrap_to_pi(q[:, :2]))  # also the sign of zeros:
+    np.testing.assert_array_equal(np.signbit(parameters), np.signbit(wrap_to_pi(q[:, :2])))
+    np.testing.assert_array_equal(branches, (wrap_to_pi(q[:, -1]) < 0.0).astype(int))
+
+
 def test_compiled_planar_ik_equals_the_closed_form_row_by_row():
     """Each row against the 2-link closed form written with math (rounding-level agreement)."""
     import math

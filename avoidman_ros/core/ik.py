@@ -208,6 +208,19 @@ def _finalise_configurations(
 
 
 @kernel
+def _planar_parameters(q: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`PlanarRedundancy.compute_parameters`: wrapped first d joints, branch = [q_n < 0]."""
+    batch = q.shape[0]
+    parameters = np.empty((batch, d))
+    branches = np.empty(batch, dtype=np.int64)
+    for row in range(batch):
+        for k in range(d):
+            parameters[row, k] = _wrap_angle_to_pi(q[row, k])
+        branches[row] = 1 if _wrap_angle_to_pi(q[row, q.shape[1] - 1]) < 0.0 else 0
+    return parameters, branches
+
+
+@kernel
 def _cumulative_angles(parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Absolute link angles :math:`\\phi_k = \\sum_{j \\le k} q_j` (as np.cumsum) and the last one (0 if none)."""
     batch, d = parameters.shape
@@ -597,10 +610,8 @@ class PlanarRedundancy(RedundancyParametrization):
             Tuple ``(parameters (B, n−2) wrapped to (−π, π], branches (B,))``; q_n = 0 maps to
             branch 0 (both branches coincide there).
         """
-        q = np.atleast_2d(np.asarray(q, dtype=float))
-        parameters = wrap_to_pi(q[:, : self.parameter_dimension])
-        branches = (wrap_to_pi(q[:, -1]) < 0.0).astype(int)
-        return parameters, branches
+        q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=float)))
+        return _planar_parameters(q, self.parameter_dimension)
 
 
 # ==============================================================================================
@@ -636,8 +647,12 @@ class Pa10Target:
 Pa10TargetLike = Union[Pa10Target, Tuple[ArrayLike, ArrayLike], np.ndarray]
 
 
-def _rz_rx(angle: np.ndarray, alpha: float) -> np.ndarray:
-    r"""Batched :math:`R_z(q) R_x(\alpha)`, ``(B, 3, 3)``: the rotation of one DH frame."""
+def _rz_rx(angle: np.ndarray, alpha: float | np.ndarray) -> np.ndarray:
+    r"""Batched :math:`R_z(q) R_x(\alpha)`, ``angle.shape + (3, 3)``: the rotation of DH frames.
+
+    ``alpha`` is a twist in rad, or an array broadcasting against ``angle`` (one twist per row
+    of a ``(J, B)`` stack of joint angles).
+    """
     c, s = np.cos(angle), np.sin(angle)
     ca, sa = np.cos(alpha), np.sin(alpha)
     # Filled in place: nine nested np.stack calls cost more than the arithmetic.
@@ -850,10 +865,12 @@ class Pa10ArmAngleIK(RedundancyParametrization):
         rotation = np.broadcast_to(np.eye(3), (batch, 3, 3))
         origin = np.zeros((batch, 3))
         origins, rotations = [origin], [rotation]
+        # The seven joint rotations in one call: (7, B, 3, 3), each [i] contiguous as before.
+        joint_rotations = _rz_rx(np.ascontiguousarray(q.T), self.alpha_rad[:, None])
         for i in range(7):
             # T_i = Rz(q_i) Tz(d_i) Rx(α_i): translation d_i along the previous z, then rotate.
             origin = origin + self.d_m[i] * rotation[:, :, 2]
-            rotation = rotation @ _rz_rx(q[:, i], self.alpha_rad[i])
+            rotation = rotation @ joint_rotations[i]
             origins.append(origin)
             rotations.append(rotation)
         return np.stack(origins, axis=1), np.stack(rotations, axis=1)
@@ -999,15 +1016,15 @@ class Pa10ArmAngleIK(RedundancyParametrization):
 
         # (q1, q2): z2 = Rz(q1) Rx(−π/2) Rz(q2) Rx(π/2) ẑ = (c1 s2, s1 s2, c2), k = sin α2 = +1.
         q1, q2 = _solve_spherical_pair(z2, signs[:, 0], 1.0, free[:, 0], self.singular_tolerance)
-        rotation_2 = _rz_rx(q1, self.alpha_rad[0]) @ _rz_rx(q2, self.alpha_rad[1])
+        pair = _rz_rx(np.stack([q1, q2]), self.alpha_rad[0:2, None])  # both rotations in one call
+        rotation_2 = pair[0] @ pair[1]
         # (q3, q4): z4 in frame 2 = Rz(q3) Rx(π/2) Rz(q4) Rx(−π/2) ẑ = (−c3 s4, −s3 s4, c4).
         z4_in_2 = np.einsum("bji,bj->bi", rotation_2, z4)
         q3, q4 = _solve_spherical_pair(
             z4_in_2, signs[:, 1], -1.0, free[:, 2], self.singular_tolerance
         )
-        rotation_4 = (
-            rotation_2 @ _rz_rx(q3, self.alpha_rad[2]) @ _rz_rx(q4, self.alpha_rad[3])
-        )
+        pair = _rz_rx(np.stack([q3, q4]), self.alpha_rad[2:4, None])
+        rotation_4 = rotation_2 @ pair[0] @ pair[1]
         # (q5, q6): a in frame 4 = Rz(q5) Rx(−π/2) Rz(q6) Rx(π/2) ẑ = (c5 s6, s5 s6, c6).
         approach_in_4 = np.einsum("bji,bj->bi", rotation_4, approach)
         q5, q6 = _solve_spherical_pair(

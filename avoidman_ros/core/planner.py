@@ -2139,11 +2139,17 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         current_branch = np.zeros(1, dtype=int)
         if visible:
             current_parameters, current_branch = self.parametrization.compute_parameters(q_current[None])
-            for i in visible if self.inject_current_into_all else [i for i in visible if i == 0]:
-                shape = (self.local_sample_count, current_parameters.shape[1])
-                noise = self.rng.normal(0.0, self.local_sample_scale, shape)
-                parameters = np.concatenate([current_parameters, current_parameters + noise], axis=0)
-                injected[i] = self.populations[i].inject(parameters, np.repeat(current_branch, parameters.shape[0]))
+            receivers = visible if self.inject_current_into_all else [i for i in visible if i == 0]
+            count, d = self.local_sample_count, current_parameters.shape[1]
+            # One normal() call for all receivers draws the same numbers as one per receiver, in
+            # receiver order (nothing else draws in between).
+            noise = self.rng.normal(0.0, self.local_sample_scale, (len(receivers), count, d))
+            injections = np.empty((len(receivers), count + 1, d))
+            injections[:, 0] = current_parameters
+            injections[:, 1:] = current_parameters + noise
+            injected_branches = np.repeat(current_branch, count + 1)
+            for k, i in enumerate(receivers):
+                injected[i] = self.populations[i].inject(injections[k], injected_branches)
 
         size = self.settings.population_size
         counts = [size] * len(visible)
