@@ -508,15 +508,17 @@ def _breed_offspring(
     mutate_offset = crossing_offset + offspring_count
     for child in range(offspring_count):
         # Tournament on the ranks: the first contender of lowest rank (np.argmin's tie rule).
-        parent = np.empty(2, dtype=np.int64)
+        first = second = 0
         for side in range(2):
             best = contenders[side, child, 0]
             for slot in range(1, contenders.shape[2]):
                 contender = contenders[side, child, slot]
                 if ranks[contender] < ranks[best]:
                     best = contender
-            parent[side] = best
-        first, second = parent[0], parent[1]
+            if side == 0:
+                first = best
+            else:
+                second = best
         for k in range(d):
             value = parameters[second, k] - parameters[first, k]
             if periodic:
