@@ -462,6 +462,19 @@ def test_compiled_pcg64_draws_equal_numpy_generator_draws(seed):
     assert generator.random() == twin.random()
 
 
+def test_a_copied_ga_draws_from_its_own_generator():
+    ga = make_ga(seed=12)
+    fitness = gaussians(CENTRES, AMPLITUDES, SIGMA)
+    ga.evolve(fitness, generations=2)
+    twin = copy.deepcopy(ga)
+    ga.evolve(fitness, generations=3)
+    assert not np.array_equal(twin.parameters, ga.parameters)
+    twin.evolve(fitness, generations=3)  # the same generations from the same (copied) state
+    np.testing.assert_array_equal(twin.parameters, ga.parameters)
+    np.testing.assert_array_equal(twin.branches, ga.branches)
+    assert twin.rng.random() == ga.rng.random()  # the copy's generator itself has advanced
+
+
 def test_ga_needs_a_pcg64_generator():
     with pytest.raises(TypeError, match="PCG64"):
         make_ga(rng=np.random.Generator(np.random.MT19937(0)))

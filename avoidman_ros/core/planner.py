@@ -1083,6 +1083,13 @@ class OneStepGeneticAlgorithm:
         self.generation += 1
         return peaks
 
+    def __getstate__(self) -> dict:
+        # The state views alias this process's generator memory: a copy or a pickle rebuilds them
+        # from its own generator on first use.
+        state = self.__dict__.copy()
+        state["_random_state_of"] = state["_random_views"] = None
+        return state
+
     def _random_state(self) -> tuple[np.ndarray, np.ndarray]:
         """State views of :attr:`rng` for the kernels (rebuilt if the generator was replaced)."""
         if self._random_state_of is not self.rng:
