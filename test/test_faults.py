@@ -125,8 +125,10 @@ def test_camera_killed_arm_halts_after_staleness_limit(network, tmp_path):
     halted = [s for s in controller if s["values"]["active_mode"] == "halted"]
     assert halted and halted[-1] == controller[-1] and all(s["level"] == ERROR for s in halted)
     halt_ns = halted[0]["stamp_ns"]
-    # Halted at the first state more than camera_staleness_s after the camera's last message.
-    assert halt_ns == last_camera_ns + 11 * STEP_NS
+    # Halted at the first state more than camera_staleness_s after the camera's last message that
+    # reached the controller: the recorder's last one, or (sensor QoS is best effort, and under
+    # load the very last ones can be dropped at one subscriber) one or two before it.
+    assert last_camera_ns + 9 * STEP_NS <= halt_ns <= last_camera_ns + 11 * STEP_NS
     assert [s["stamp_ns"] for s in halted] == list(range(halt_ns, controller[-1]["stamp_ns"] + 1, STEP_NS))
     assert any(s["level"] == WARN and s["message"].startswith("camera lost") for s in planner)
     assert any(s["level"] == ERROR and s["message"].startswith("halted: no camera data") for s in planner)
@@ -172,7 +174,10 @@ def test_planner_restarted_controller_returns_from_fallback(network, tmp_path):
         summary = run.wait_simulator()
     assert summary["completed"] is True and summary["collided"] is False and summary["halted"] is False
     modes = [s["values"]["active_mode"] for s in node_statuses(read_statuses(run.bag), "controller")]
-    first_local = modes.index("local")
+    # Answering each state at once (realtime), the first states come before the first plan: local.
+    startup = next(index for index, mode in enumerate(modes) if mode == MODE)
+    assert startup <= 5 and set(modes[:startup]) <= {"local"}
+    first_local = modes.index("local", startup)
     back = modes.index(MODE, first_local)
     assert first_local >= 60 and back > first_local
     assert modes[-1] == MODE

@@ -108,7 +108,13 @@ def node_parameters(
     # fault timeouts are short (lockstep keeps the nodes' defaults: there the arm stands still
     # while waiting). Each wait is shorter than the next node's (docs/reliability/faults.md).
     realtime_timeouts = (
-        {"planner": {"camera_timeout_s": 0.2}, "controller": {"plan_timeout_s": 0.3}, "simulator": {"command_timeout_s": 0.5}}
+        {
+            "planner": {"camera_timeout_s": 0.2},
+            # The planner runs asynchronously: the controller answers each state at once with the
+            # newest plan (its age checked against plan_staleness_s), as a servo loop must.
+            "controller": {"plan_timeout_s": 0.3, "answer_at_once": True},
+            "simulator": {"command_timeout_s": 0.5},
+        }
         if realtime else {}
     )
     return {

@@ -30,6 +30,7 @@ ensure_ament_prefix_path()
 import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
+from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -58,6 +59,15 @@ class ControllerNode(Node):
         self.camera_staleness_s = graph.declare_seconds(
             self, "camera_staleness_s", 0.5, "sim time without camera messages after which the arm is halted", 0.0
         )
+        self.declare_parameter(
+            "answer_at_once", False,
+            graph.descriptor(
+                "answer each joint state as soon as it arrives, with the newest plan and camera data"
+                " (realtime stepping: the planner runs asynchronously) instead of waiting for the plan of that state",
+                ParameterType.PARAMETER_BOOL,
+            ),
+        )
+        self.answer_at_once: bool = bool(self.get_parameter("answer_at_once").value)
         self._plan_staleness_ns = encoding.time_to_nanoseconds(self.plan_staleness_s)
         self._camera_staleness_ns = encoding.time_to_nanoseconds(self.camera_staleness_s)
         self.robot = scenario.build_robot()
@@ -87,6 +97,8 @@ class ControllerNode(Node):
         # The camera's targets are waited for too (as a heartbeat): with the planner lost, the
         # camera would otherwise fall ever further behind a controller that answers at once.
         names = ("state", "plan", "camera", "obstacles") if self.uses_obstacles else ("state", "plan", "camera")
+        if self.answer_at_once:
+            names = ("state",)  # plan and camera data: the newest received (their age is checked)
         self._inputs = graph.StampedInputs(names, wait_timeout_s=self.plan_timeout_s)
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
@@ -116,6 +128,10 @@ class ControllerNode(Node):
         problem = validation.check_plan(message, self.robot.joint_names, self.parameters.preview_time_s, self.parameters.preview_count)
         if not self.validator.accept(graph.PLANNER_IMAGINARY, problem or self._stamp_problem(stamp_ns)):
             return
+        if self.answer_at_once:
+            if self._last_plan is None or stamp_ns > self._last_plan[0]:
+                self._last_plan = (stamp_ns, message)
+            return
         self._inputs.put("plan", stamp_ns, message)
         self._try_command()
 
@@ -125,6 +141,9 @@ class ControllerNode(Node):
         if not self.validator.accept(graph.CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
             return
         self._note_camera(stamp_ns)
+        if self.answer_at_once:
+            self._last_obstacles = primitives
+            return
         self._inputs.put("obstacles", stamp_ns, primitives)
         self._try_command()
 
@@ -133,6 +152,8 @@ class ControllerNode(Node):
         if not self.validator.accept(graph.CAMERA_TARGETS, validation.check_target_path(message) or self._stamp_problem(stamp_ns)):
             return
         self._note_camera(stamp_ns)
+        if self.answer_at_once:
+            return
         self._inputs.put("camera", stamp_ns, True)
         self._try_command()
 
@@ -190,11 +211,12 @@ class ControllerNode(Node):
                 plan = self._decode_plan(inputs["plan"], time_s, q)
             elif self.uses_plan and plan_age_ns is not None and plan_age_ns <= self._plan_staleness_ns:
                 plan = self._decode_plan(self._last_plan[1], time_s, q)
-                level, text = DiagnosticStatus.WARN, f"planner lost: last plan ({plan_age_s:.3f} s old)"
+                if not self.answer_at_once:  # answering at once, a plan a few steps old is normal
+                    level, text = DiagnosticStatus.WARN, f"planner lost: last plan ({plan_age_s:.3f} s old)"
             elif self.uses_plan:
                 controller, active = self.fallback, "local"
                 level, text = DiagnosticStatus.WARN, f"planner lost: local min-norm fallback (last plan {plan_age_s:.3f} s old)"
-            if self.uses_obstacles and "obstacles" not in inputs and level == DiagnosticStatus.OK:
+            if self.uses_obstacles and "obstacles" not in inputs and level == DiagnosticStatus.OK and not self.answer_at_once:
                 level, text = DiagnosticStatus.WARN, f"camera obstacles lost: last ones ({camera_age_s:.3f} s old)"
             output = self.stage.compute(time_s, q, plan, self._last_obstacles, controller)
             speed_scaled = bool(output.speed_scaled)

@@ -23,6 +23,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -338,14 +339,16 @@ class StampedInputs:
         return max(common) if common else None
 
 
-def run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Node], None] | None = None) -> int:
+def run_node(
+    name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None = None
+) -> int:
     """ros2/demos-style main: init, build, spin until Ctrl-C or shutdown, clean up.
 
     Args:
         name: Node name for the one-line error.
         factory: Builds the node (may raise :class:`NodeConfigurationError`).
         args: Command-line arguments for rclpy.
-        spin: Custom spin loop (default ``rclpy.spin``).
+        spin: Custom spin loop ``spin(executor, node)`` (default ``executor.spin()``).
 
     Returns:
         Exit status: 0, or 2 for invalid arguments or parameters (one line on stderr).
@@ -370,11 +373,22 @@ def run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spi
             node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    # rclpy's EventsExecutor (C++) dispatches callbacks as they arrive; the Python
+    # SingleThreadedExecutor rebuilds its wait set on every spin and, measured with py-spy in a
+    # lockstep run, spent 27–44 % of each node's CPU time there.
+    # (spin_once in a loop: in rclpy 7.1.6 EventsExecutor.spin() never fires steady-clock timers.)
+    executor = EventsExecutor()
+    executor.add_node(node)
     try:
-        (spin or rclpy.spin)(node)
+        if spin is None:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            spin(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

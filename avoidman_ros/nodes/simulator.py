@@ -323,13 +323,13 @@ class SimulatorNode(Node):
         self.get_logger().info(f"episode finished: {self.step_index} steps")
 
 
-def spin_until_finished(node: SimulatorNode) -> None:
+def spin_until_finished(executor, node: SimulatorNode) -> None:
     """Spin until the episode ends, then a little longer so the last messages reach the recorder."""
     while rclpy.ok() and not node.finished:
-        rclpy.spin_once(node, timeout_sec=0.1)
+        executor.spin_once(timeout_sec=0.1)
     deadline = time.perf_counter() + 0.5
     while rclpy.ok() and time.perf_counter() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
 
 
 def main(args: list[str] | None = None) -> int:
