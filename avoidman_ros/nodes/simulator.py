@@ -10,9 +10,9 @@ Stepping (``stepping`` parameter):
 * ``lockstep`` (default): state k is published, and step k is integrated only when the command
   stamped t_k arrives; runs are deterministic and as fast as the nodes compute. A state nobody
   answered within ``resend_timeout_s`` is published again (sensor QoS is best effort).
-* ``realtime``: a wall-clock timer steps at 1/h with zero-order hold of the newest command;
-  a command not answering the previous state is *stale*, a tick that starts more than h/2 late
-  is a *missed deadline*; both are counted in the summary.
+* ``realtime``: ticks at the absolute wall-clock times t0 + k·h with zero-order hold of the newest
+  command; a command not answering the previous state is *stale*, a tick that starts more than
+  h/2 after its scheduled time is a *missed deadline*; both are counted in the summary.
 
 Before the first state it waits for every node in ``required_nodes`` on ``/avoidman/ready``
 (they announce once their own subscribers are matched) and for ``expected_subscribers`` of its own.
@@ -152,7 +152,6 @@ class SimulatorNode(Node):
         self.next_tick_wall = 0.0
         self.start_timer = self.create_timer(0.02, self.try_start, clock=self.steady_clock)
         self.watchdog = None
-        self.tick_timer = None
 
     # Start ---------------------------------------------------------------------------------
 
@@ -172,8 +171,10 @@ class SimulatorNode(Node):
         if self.stepping == "lockstep":
             self.watchdog = self.create_timer(min(0.05, self.resend_timeout_s / 4), self.resend_if_unanswered, clock=self.steady_clock)
         else:
+            # Ticks follow an absolute schedule t0 + k·h, driven by spin_until_finished: a periodic
+            # timer re-armed after each callback drifts (60.09 s wall for 60 s at 100 Hz), and
+            # every tick after the drift exceeds h/2 would count as missed.
             self.next_tick_wall = time.perf_counter() + self.step_s
-            self.tick_timer = self.create_timer(self.step_s, self.on_tick, clock=self.steady_clock)
 
     # State out -----------------------------------------------------------------------------
 
@@ -324,9 +325,19 @@ class SimulatorNode(Node):
 
 
 def spin_until_finished(executor, node: SimulatorNode) -> None:
-    """Spin until the episode ends, then a little longer so the last messages reach the recorder."""
+    """Spin until the episode ends, then a little longer so the last messages reach the recorder.
+
+    In realtime stepping this loop also runs the ticks, each at its scheduled wall time.
+    """
     while rclpy.ok() and not node.finished:
-        executor.spin_once(timeout_sec=0.1)
+        if node.stepping == "realtime" and node.started:
+            wait_s = node.next_tick_wall - time.perf_counter()
+            if wait_s <= 0.0:
+                node.on_tick()
+                continue
+            executor.spin_once(timeout_sec=min(wait_s, 0.1))
+        else:
+            executor.spin_once(timeout_sec=0.1)
     deadline = time.perf_counter() + 0.5
     while rclpy.ok() and time.perf_counter() < deadline:
         executor.spin_once(timeout_sec=0.05)
