@@ -156,7 +156,9 @@ def test_killed_nodes_restarted_rejoin_and_the_episode_completes(network, tmp_pa
     assert summary["completed"] is True and summary["halted"] is False and summary["collided"] is False
     assert summary["resent_states"] >= 3  # each restarted node joined on a re-sent state
     controller = node_statuses(read_statuses(run.bag), "controller")
-    assert len(controller) == summary["steps"]
+    # One status per step, except that the SIGKILL may land between the command of a step and its
+    # status (published right after it): that status is never sent.
+    assert summary["steps"] - 1 <= len(controller) <= summary["steps"]
     assert {s["values"]["active_mode"] for s in controller} == {MODE}
     commands = {stamp for stamp, _, _ in read_joint_messages(run.bag, "/joint_command")}
     assert commands == {k * STEP_NS for k in range(summary["steps"])}

@@ -80,7 +80,7 @@ class ControllerNode(Node):
         self.validator = validation.MessageValidator(self.get_logger())
         self.command_publisher = self.create_publisher(JointState, graph.JOINT_COMMAND, graph.COMMAND_QOS)
         self.predictions_publisher = self.create_publisher(JointTrajectory, graph.CONTROLLER_PREDICTIONS, graph.COMMAND_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         self.create_subscription(JointTrajectory, graph.PLANNER_IMAGINARY, self.on_plan, graph.COMMAND_QOS)
         self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_camera_targets, graph.SENSOR_QOS)

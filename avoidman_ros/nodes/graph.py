@@ -53,8 +53,10 @@ DIAGNOSTICS = "/diagnostics"
 
 #: Sensor-like streams: best effort, keep last 5 (rclpy's qos_profile_sensor_data).
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
-#: Commands and plans: reliable, keep last 10.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Commands, plans, /clock and metrics: reliable, keep last 100. The depth is the writer's history:
+#: a reliable sample a subscriber has not acknowledged is lost once 100 newer ones are written, and
+#: the recorder, which takes every message of 16 topics, may lag by tens of steps in a fast run.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: Latched facts (readiness, the final summary): reliable, transient local.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

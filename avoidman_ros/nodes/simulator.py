@@ -115,7 +115,7 @@ class SimulatorNode(Node):
         self.metrics_publisher = self.create_publisher(Float64MultiArray, graph.METRICS, graph.COMMAND_QOS)
         self.markers_publisher = self.create_publisher(MarkerArray, graph.SCENE_MARKERS, graph.SENSOR_QOS)
         self.summary_publisher = self.create_publisher(String, graph.SUMMARY, graph.LATCHED_QOS)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.SENSOR_QOS)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         self.readiness = graph.Readiness(
             self,
             {
