@@ -167,7 +167,7 @@ def main() -> int:
                         publishers[topic].publish(build(topic, kind, stamp, step_ns, names))
                         # Paced: sensor-data subscriptions keep the last 5 messages, and a burst
                         # (plus the graph's own traffic) could push one out before it is taken.
-                        time.sleep(0.003)
+                        time.sleep(0.01)
                     result["injected_at_ns"] = stamp
                     # Reliable publishers: wait until every subscriber has acknowledged.
                     for publisher in publishers.values():
