@@ -42,9 +42,9 @@ class CameraWindowNode(Node):
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.stage = MeasurementStage(scenario, self.robot, self.parameters, self.settings.seed)
-        self.targets_publisher = self.create_publisher(Path, graph.CAMERA_TARGETS, graph.SENSOR_QOS)
-        self.obstacles_publisher = self.create_publisher(MarkerArray, graph.CAMERA_OBSTACLES, graph.SENSOR_QOS)
-        self.window_publisher = self.create_publisher(MarkerArray, graph.CAMERA_WINDOW, graph.SENSOR_QOS)
+        self.targets_publisher = self.create_publisher(Path, graph.CAMERA_TARGETS, graph.STREAM_QOS)
+        self.obstacles_publisher = self.create_publisher(MarkerArray, graph.CAMERA_OBSTACLES, graph.STREAM_QOS)
+        self.window_publisher = self.create_publisher(MarkerArray, graph.CAMERA_WINDOW, graph.STREAM_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         self.readiness = graph.Readiness(

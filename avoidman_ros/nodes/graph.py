@@ -57,6 +57,11 @@ SENSOR_QOS: QoSProfile = qos_profile_sensor_data
 #: a reliable sample a subscriber has not acknowledged is lost once 100 newer ones are written, and
 #: the recorder, which takes every message of 16 topics, may lag by tens of steps in a fast run.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+#: What the graph's streams are published with (states, camera, markers): reliable, keep last 100.
+#: The nodes read them best effort (SENSOR_QOS, compatible with a reliable writer: a late state is
+#: re-sent, never waited for), while the recorder reads them reliably and so gets every sample,
+#: even when it is descheduled for a few steps on the 2 cores the whole graph shares.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 #: Latched facts (readiness, the final summary): reliable, transient local.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

@@ -61,7 +61,7 @@ class PlannerNode(Node):
         self.plan_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_IMAGINARY, graph.COMMAND_QOS)
         self.peaks_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_PEAKS, graph.COMMAND_QOS)
         self.amsip_publisher = self.create_publisher(Float64MultiArray, graph.PLANNER_AMSIP, graph.COMMAND_QOS)
-        self.markers_publisher = self.create_publisher(MarkerArray, graph.PLANNER_MARKERS, graph.SENSOR_QOS)
+        self.markers_publisher = self.create_publisher(MarkerArray, graph.PLANNER_MARKERS, graph.STREAM_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_targets, graph.SENSOR_QOS)

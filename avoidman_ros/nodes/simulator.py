@@ -111,9 +111,9 @@ class SimulatorNode(Node):
         self.metrics = EpisodeMetrics(scenario.name, self.settings.mode, self.settings.seed)
 
         self.clock_publisher = self.create_publisher(Clock, graph.CLOCK, graph.COMMAND_QOS)
-        self.state_publisher = self.create_publisher(JointState, graph.JOINT_STATES, graph.SENSOR_QOS)
+        self.state_publisher = self.create_publisher(JointState, graph.JOINT_STATES, graph.STREAM_QOS)
         self.metrics_publisher = self.create_publisher(Float64MultiArray, graph.METRICS, graph.COMMAND_QOS)
-        self.markers_publisher = self.create_publisher(MarkerArray, graph.SCENE_MARKERS, graph.SENSOR_QOS)
+        self.markers_publisher = self.create_publisher(MarkerArray, graph.SCENE_MARKERS, graph.STREAM_QOS)
         self.summary_publisher = self.create_publisher(String, graph.SUMMARY, graph.LATCHED_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         self.readiness = graph.Readiness(
