@@ -21,6 +21,7 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration as RosDuration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -346,6 +347,24 @@ class StampedInputs:
         return max(common) if common else None
 
 
+#: Longest wait for subscribers to acknowledge a node's last reliable samples before it exits, s.
+ACKNOWLEDGEMENT_TIMEOUT_S = 5.0
+
+
+def wait_for_acknowledgements(node: Node, timeout_s: float = ACKNOWLEDGEMENT_TIMEOUT_S) -> None:
+    """Block until every reliable subscriber (the recorder above all) has acknowledged what ``node``
+    published, or ``timeout_s`` passed: unacknowledged samples are lost when the process exits."""
+    deadline = time.monotonic() + timeout_s
+    for publisher in list(node.publishers):
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            return
+        try:
+            publisher.wait_for_all_acked(RosDuration(nanoseconds=int(remaining * 1e9)))
+        except Exception:  # a shut-down context or a destroyed publisher: nothing left to wait for
+            return
+
+
 def run_node(
     name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None = None
 ) -> int:
@@ -395,6 +414,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        wait_for_acknowledgements(node)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

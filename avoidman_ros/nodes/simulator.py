@@ -341,6 +341,8 @@ def spin_until_finished(executor, node: SimulatorNode) -> None:
     deadline = time.perf_counter() + 0.5
     while rclpy.ok() and time.perf_counter() < deadline:
         executor.spin_once(timeout_sec=0.05)
+    # A reliable sample the recorder has not acknowledged yet dies with this process: wait for it.
+    graph.wait_for_acknowledgements(node)
 
 
 def main(args: list[str] | None = None) -> int:
