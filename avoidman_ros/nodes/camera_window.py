@@ -61,6 +61,8 @@ class CameraWindowNode(Node):
         self._cached: tuple[Path, MarkerArray, MarkerArray] | None = None
 
     def on_joint_state(self, message: JointState) -> None:
+        if not self.readiness.announced:
+            return  # not before our subscribers (the recorder) are matched; the state is re-sent
         stamp_ns = messages.time_nanoseconds(message.header.stamp)
         problem = validation.check_joint_vector(message.name, message.position, self.robot.joint_names, "position")
         problem = problem or validation.check_stamp(stamp_ns, self._last_stamp_ns, self.get_clock().now().nanoseconds)

@@ -176,6 +176,10 @@ class ControllerNode(Node):
     # Command ---------------------------------------------------------------------------------
 
     def _try_command(self) -> None:
+        # Not before our subscribers (the recorder) are matched: what a restarted node published
+        # earlier would be lost. The inputs wait; the steady timer retries.
+        if not self.readiness.announced:
+            return
         complete = self._inputs.pop_complete()
         if complete is None:
             return
