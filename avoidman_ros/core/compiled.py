@@ -20,3 +20,51 @@ import numba
 #: semantics kept (no ``fastmath``: results must equal the reference paths to rounding), and the
 #: GIL released so a node's executor threads are not blocked while a kernel runs.
 kernel = functools.partial(numba.njit, cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+@kernel
+def pairwise_sum(values, start, count):
+    """``values[start:start + count].sum()`` exactly as numpy adds a contiguous run (same bits).
+
+    numpy's add reduction (``pairwise_sum`` in its loops) sums fewer than 8 numbers in order,
+    up to 128 with eight interleaved partial sums combined as ((r0+r1)+(r2+r3))+((r4+r5)+(r6+r7))
+    then the remainder in order, and longer runs by halves (a multiple of 8 on the left). A
+    compiled kernel that replaces ``np.sum`` must reproduce this order, not just the value to
+    rounding: the golden digests compare bits. ``np.sum(x, axis=(-2, -1))`` of a C-contiguous
+    (B, L, K) array is ``0.0 + pairwise_sum(x[b].ravel(), 0, L*K)`` (tests: bitwise).
+
+    Args:
+        values: 1-D float array.
+        start: First index.
+        count: Number of elements (≥ 0).
+
+    Returns:
+        The sum, 0.0 when ``count`` is 0.
+    """
+    if count < 8:
+        total = 0.0
+        for i in range(count):
+            total += values[start + i]
+        return total
+    if count <= 128:
+        r0, r1, r2, r3 = values[start], values[start + 1], values[start + 2], values[start + 3]
+        r4, r5, r6, r7 = values[start + 4], values[start + 5], values[start + 6], values[start + 7]
+        i = 8
+        while i < count - count % 8:
+            r0 += values[start + i]
+            r1 += values[start + i + 1]
+            r2 += values[start + i + 2]
+            r3 += values[start + i + 3]
+            r4 += values[start + i + 4]
+            r5 += values[start + i + 5]
+            r6 += values[start + i + 6]
+            r7 += values[start + i + 7]
+            i += 8
+        total = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < count:
+            total += values[start + i]
+            i += 1
+        return total
+    half = count // 2
+    half -= half % 8
+    return pairwise_sum(values, start, half) + pairwise_sum(values, start + half, count - half)

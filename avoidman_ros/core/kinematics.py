@@ -172,6 +172,31 @@ class SerialChainKinematics:
                                  np.ascontiguousarray(state.hand_position_m), jacobians)
         return jacobians
 
+    def compute_state_and_jacobians(self, configurations: np.ndarray) -> tuple[ChainState, np.ndarray]:
+        """:meth:`compute_state` and :meth:`compute_link_point_jacobians` in one compiled call.
+
+        Same kernels, so the same bits; one call instead of two plus their array conversions
+        (the one-configuration AMSIP of the truth monitor is mostly such glue).
+
+        Args:
+            configurations: Joint angles in rad, shape (B, n) (or (n,)).
+
+        Returns:
+            ``(state, jacobians)``, jacobians of ``P[0..n]`` of shape (B, n+1, 3, n).
+        """
+        q = np.asarray(configurations, dtype=float)
+        if q.ndim != 2 or not q.flags.c_contiguous:
+            q = np.ascontiguousarray(np.atleast_2d(q))
+        batch, count = q.shape[0], self.joint_count
+        origins = np.empty((batch, count, 3))
+        world_axes = np.empty((batch, count, 3))
+        hand_position = np.empty((batch, 3))
+        hand_rotation = np.empty((batch, 3, 3))
+        jacobians = np.empty((batch, count + 1, 3, count))
+        _compute_chain_and_jacobians(q, self._constant, self._cosine, self._sine, self._hand, self.axes,
+                                     origins, world_axes, hand_position, hand_rotation, jacobians)
+        return ChainState(origins, world_axes, hand_position, hand_rotation), jacobians
+
     @staticmethod
     def compute_hand_angular_jacobian(state: ChainState) -> np.ndarray:
         """Angular Jacobian of the hand in world axes, shape (B, 3, n): the joint axes."""
@@ -233,3 +258,11 @@ def _compute_point_jacobians(origins, axes, hand_position, jacobians):
                     jacobians[b, i, 0, j] = 0.0
                     jacobians[b, i, 1, j] = 0.0
                     jacobians[b, i, 2, j] = 0.0
+
+
+@kernel
+def _compute_chain_and_jacobians(q, constant, cosine, sine, hand, axes, origins, world_axes, hand_position,
+                                 hand_rotation, jacobians):
+    """:func:`_compute_chain` then :func:`_compute_point_jacobians` (one dispatch)."""
+    _compute_chain(q, constant, cosine, sine, hand, axes, origins, world_axes, hand_position, hand_rotation)
+    _compute_point_jacobians(origins, world_axes, hand_position, jacobians)

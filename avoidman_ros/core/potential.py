@@ -16,11 +16,13 @@ below zero on contact.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from avoidman_ros.core import segment_kernels
 from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import ObstacleSet, Primitive
 from avoidman_ros.core.kinematics import ChainState
@@ -102,8 +104,9 @@ def compute_link_clearances(
 ) -> LinkClearances:
     """Clearances of the given links (segments ``P[i-1]–P[i]`` with radius) to every primitive.
 
-    Primitives of one type are evaluated in one vectorised call (:class:`ObstacleSet`), so
-    the cost grows with the number of distinct types, not of primitives.
+    Every (link, primitive) pair is evaluated by one compiled call straight from the chain state
+    (:func:`~avoidman_ros.core.segment_kernels.compute_capsule_clearances`); the reference is
+    :meth:`ObstacleSet.compute_segment_distances_reference` on ``link_points_m``.
 
     Args:
         state: Batched chain state.
@@ -112,15 +115,33 @@ def compute_link_clearances(
         link_indices: 1-based link indices, e.g. intermediate links 1..n-1.
     """
     obstacle_set = obstacles if isinstance(obstacles, ObstacleSet) else ObstacleSet(tuple(obstacles))
-    indices = np.asarray(link_indices, dtype=int)
-    points = state.link_points_m
-    starts, ends = points[:, indices - 1], points[:, indices]
-    link_tuple = tuple(int(i) for i in indices)
-    if len(obstacle_set) == 0:
-        shape = starts.shape[:2] + (0,)
-        return LinkClearances(np.empty(shape), np.empty(shape), np.empty(shape + (3,)), link_tuple)
-    result = obstacle_set.compute_segment_distances(starts, ends)
-    return LinkClearances(result.signed_distance_m - link_radius_m, result.segment_fraction, result.gradient, link_tuple)
+    indices = _check_link_indices(link_indices, state.joint_origins_m.shape[1])
+    return _capsule_clearances(state, obstacle_set, float(link_radius_m), indices,
+                               tuple(int(i) for i in indices), math.inf)
+
+
+def _check_link_indices(link_indices: Sequence[int], joint_count: int) -> np.ndarray:
+    """Links as an int64 array, checked to lie in 1..n (the kernel does not bounds-check)."""
+    indices = np.asarray(link_indices, dtype=np.int64).reshape(-1)
+    if indices.size and (indices.min() < 1 or indices.max() > joint_count):
+        raise IndexError(f"link indices must be in 1..{joint_count}, got {indices.tolist()}")
+    return indices
+
+
+def _capsule_clearances(
+    state: ChainState, obstacle_set: ObstacleSet, radius_m: float, indices: np.ndarray,
+    link_tuple: tuple[int, ...], cutoff_m: float,
+) -> LinkClearances:
+    """The compiled query shared by :func:`compute_link_clearances` and :class:`ObstaclePotential`."""
+    origins = state.joint_origins_m
+    shape = (origins.shape[0], indices.shape[0], len(obstacle_set))
+    clearance, fraction, gradient = np.empty(shape), np.empty(shape), np.empty(shape + (3,))
+    if shape[2]:
+        segment_kernels.compute_capsule_clearances(
+            origins, state.hand_position_m, indices, obstacle_set._packed_kinds, obstacle_set._packed_rows,
+            radius_m, cutoff_m, clearance, fraction, gradient,
+        )
+    return LinkClearances(clearance, fraction, gradient, link_tuple)
 
 
 class ObstaclePotential:
@@ -146,10 +167,15 @@ class ObstaclePotential:
         self.link_indices: tuple[int, ...] = tuple(int(i) for i in link_indices)
         # Stacked kernel parameters per primitive type, built once per obstacle tuple.
         self.obstacle_set: ObstacleSet = ObstacleSet(self.obstacles)
+        self._link_array: np.ndarray = np.asarray(self.link_indices, dtype=np.int64)
+        if self._link_array.size and self._link_array.min() < 1:
+            raise ValueError(f"link indices must be >= 1, got {list(self.link_indices)}")
+        self._last_link: int = int(self._link_array.max()) if self._link_array.size else 0
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
-        return compute_link_clearances(state, self.obstacle_set, self.link_radius_m, self.link_indices)
+        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, self._checked_links(state),
+                                   self.link_indices, math.inf)
 
     def compute_near_clearances(self, state: ChainState) -> LinkClearances:
         """Like :meth:`compute_clearances`, exact only where the potential can be nonzero.
@@ -162,18 +188,20 @@ class ObstaclePotential:
         from :meth:`compute_clearances`; the clearances themselves are exact only below ρ₀.
         This is the fast path of the potential controller (one configuration, few near pairs).
         """
-        indices = np.asarray(self.link_indices, dtype=int)
-        points = state.link_points_m
-        starts, ends = points[:, indices - 1], points[:, indices]
-        if not self.obstacles:
-            shape = starts.shape[:2] + (0,)
-            return LinkClearances(np.empty(shape), np.empty(shape), np.empty(shape + (3,)), self.link_indices)
         # The bare segment's distance is the capsule's plus the radius.
-        result = self.obstacle_set.compute_segment_distances(
-            starts, ends, cutoff_m=self.firas.influence_distance_m + self.link_radius_m
-        )
-        return LinkClearances(result.signed_distance_m - self.link_radius_m, result.segment_fraction,
-                              result.gradient, self.link_indices)
+        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, self._checked_links(state),
+                                   self.link_indices, self.near_cutoff_m)
+
+    @property
+    def near_cutoff_m(self) -> float:
+        """Slab cutoff of the bare segments in :meth:`compute_near_clearances`: ρ₀ + radius, m."""
+        return float(self.firas.influence_distance_m + self.link_radius_m)
+
+    def _checked_links(self, state: ChainState) -> np.ndarray:
+        # The kernel does not bounds-check: a link beyond the chain must fail here.
+        if self._last_link > state.joint_origins_m.shape[1]:
+            raise IndexError(f"link indices must be in 1..{state.joint_origins_m.shape[1]}, got {list(self.link_indices)}")
+        return self._link_array
 
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
         """U ≤ 0 for each configuration of the batch, (B,)."""

@@ -398,6 +398,31 @@ def _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, hx, hy, hz):
 
 
 @kernel
+def _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch, cutoff_m):
+    """Closest approach of one segment to one packed primitive: ``(sd, t, gx, gy, gz)``.
+
+    The pair (segment, box or cylinder) whose slab bound exceeds ``cutoff_m`` (finite) is not
+    resolved: (+inf, 0, 0, 0, 0) (see :func:`compute_segment_distances`).
+    """
+    if cutoff_m < np.inf and (kind == BOX or kind == CYLINDER):
+        if kind == BOX:
+            bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[13], row[14])
+        else:
+            bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[12], row[13])
+        if bound > cutoff_m:
+            return np.inf, 0.0, 0.0, 0.0, 0.0
+    if kind == BOX:
+        return _box(sx, sy, sz, dx, dy, dz, row, scratch)
+    if kind == SPHERE:
+        return _sphere(sx, sy, sz, dx, dy, dz, row)
+    if kind == CYLINDER:
+        return _cylinder(sx, sy, sz, dx, dy, dz, row, scratch)
+    if kind == CAPSULE:
+        return _capsule(sx, sy, sz, dx, dy, dz, row)
+    return _half_space(sx, sy, sz, dx, dy, dz, row)
+
+
+@kernel
 def compute_segment_distances(starts, directions, kinds, rows, signed_distance, fraction, point, gradient,
                               cutoff_m=np.inf):
     """Closest approach of segments ``start + t·direction`` (t ∈ [0, 1]) to every packed primitive.
@@ -435,16 +460,7 @@ def compute_segment_distances(starts, directions, kinds, rows, signed_distance, 
                         point[n, k, i] = starts[n, i]
                         gradient[n, k, i] = 0.0
                     continue
-            if kind == BOX:
-                sd, t, gx, gy, gz = _box(sx, sy, sz, dx, dy, dz, row, scratch)
-            elif kind == SPHERE:
-                sd, t, gx, gy, gz = _sphere(sx, sy, sz, dx, dy, dz, row)
-            elif kind == CYLINDER:
-                sd, t, gx, gy, gz = _cylinder(sx, sy, sz, dx, dy, dz, row, scratch)
-            elif kind == CAPSULE:
-                sd, t, gx, gy, gz = _capsule(sx, sy, sz, dx, dy, dz, row)
-            else:
-                sd, t, gx, gy, gz = _half_space(sx, sy, sz, dx, dy, dz, row)
+            sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch, np.inf)
             signed_distance[n, k] = sd
             fraction[n, k] = t
             point[n, k, 0] = sx + t * dx
@@ -453,3 +469,45 @@ def compute_segment_distances(starts, directions, kinds, rows, signed_distance, 
             gradient[n, k, 0] = gx
             gradient[n, k, 1] = gy
             gradient[n, k, 2] = gz
+
+
+@kernel
+def compute_capsule_clearances(origins, hand_position, link_indices, kinds, rows, radius_m, cutoff_m,
+                               clearance, fraction, gradient):
+    """Clearances of link capsules ``P[i-1]–P[i]`` straight from a chain state, in one call.
+
+    What :func:`~avoidman_ros.core.potential.compute_link_clearances` does with
+    ``link_points_m``, ``_as_segment`` and :func:`compute_segment_distances` (same operations, so
+    the same bits), without the intermediate arrays: ``P[i]`` is joint origin i for i < n and
+    the hand for i = n.
+
+    Args:
+        origins: Joint origins in m, (B, n, 3).
+        hand_position: Hand positions in m, (B, 3).
+        link_indices: 1-based links, (L,).
+        kinds: Primitive type codes, (K,).
+        rows: Packed primitive parameters, (K, 18).
+        radius_m: Capsule radius subtracted from the bare segment's distance, m.
+        cutoff_m: Slab cutoff of the bare segment (:func:`compute_segment_distances`), m.
+        clearance: Output ρ in m, (B, L, K).
+        fraction: Output t, (B, L, K).
+        gradient: Output unit ∂ρ/∂x, (B, L, K, 3).
+    """
+    scratch = np.empty(25)  # work space of the box and cylinder kernels (no allocation per pair)
+    joints = origins.shape[1]
+    for b in range(clearance.shape[0]):
+        for l in range(link_indices.shape[0]):
+            link = link_indices[l]
+            sx, sy, sz = origins[b, link - 1, 0], origins[b, link - 1, 1], origins[b, link - 1, 2]
+            if link < joints:
+                ex, ey, ez = origins[b, link, 0], origins[b, link, 1], origins[b, link, 2]
+            else:
+                ex, ey, ez = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
+            dx, dy, dz = ex - sx, ey - sy, ez - sz
+            for k in range(kinds.shape[0]):
+                sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, cutoff_m)
+                clearance[b, l, k] = sd - radius_m
+                fraction[b, l, k] = t
+                gradient[b, l, k, 0] = gx
+                gradient[b, l, k, 1] = gy
+                gradient[b, l, k, 2] = gz
