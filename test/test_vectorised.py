@@ -224,3 +224,78 @@ def test_scalar_box_fraction_equals_the_vectorised_one():
     vectorised = geometry._box_segment_fraction(a, d, h)
     scalar = np.array([geometry._box_segment_fraction_scalar(*row) for row in zip(a.tolist(), d.tolist(), h.tolist())])
     np.testing.assert_array_equal(scalar, vectorised)
+
+
+# Compiled paths of issue 6 (second pass) that must equal numpy bit for bit (golden digests).
+
+
+def test_pairwise_sum_equals_numpy_bitwise():
+    from avoidman_ros.core.compiled import pairwise_sum
+
+    rng = np.random.default_rng(11)
+    for count in list(range(0, 140)) + [255, 256, 257, 1000, 4099]:
+        values = rng.standard_normal(count + 3) * np.exp(rng.uniform(-8.0, 8.0, count + 3))
+        assert 0.0 + pairwise_sum(values, 0, count) == np.sum(values[:count])
+        assert 0.0 + pairwise_sum(values, 3, count) == np.sum(values[3:])
+    # The reduction the AMSIP kernel replaces: a (B, L, K) array over its last two axes.
+    block = rng.standard_normal((5, 6, 7)) * np.exp(rng.uniform(-8.0, 8.0, (5, 6, 7)))
+    sums = np.sum(block, axis=(-2, -1))
+    for b in range(5):
+        assert 0.0 + pairwise_sum(block[b].ravel(), 0, 42) == sums[b]
+
+
+@pytest.mark.parametrize("cutoff", [np.inf, 0.25])
+def test_capsule_clearances_equal_the_segment_query_bitwise(robot, cutoff):
+    obstacles = _scene(robot)
+    obstacle_set = geometry.ObstacleSet(obstacles)
+    links = np.arange(1, robot.nq + 1)  # the hand link too (its end is the hand, not a joint)
+    state = robot.compute_chain_state(_configurations(robot, count=40, seed=9))
+    points = state.link_points_m
+    radius = robot.link_radius_m
+    reference = obstacle_set.compute_segment_distances(points[:, links - 1], points[:, links], cutoff_m=cutoff + radius)
+    if np.isinf(cutoff):
+        compiled = compute_link_clearances(state, obstacle_set, radius, links)
+    else:
+        potential = ObstaclePotential(obstacles, FirasPotential(1e-3, cutoff), radius, links)
+        compiled = potential.compute_near_clearances(state)
+    np.testing.assert_array_equal(compiled.clearance_m, reference.signed_distance_m - radius)
+    np.testing.assert_array_equal(compiled.segment_fraction, reference.segment_fraction)
+    np.testing.assert_array_equal(compiled.gradient, reference.gradient)
+    assert compiled.link_indices == tuple(int(i) for i in links)
+    with pytest.raises(IndexError):
+        compute_link_clearances(state, obstacle_set, radius, [robot.nq + 1])
+
+
+def _assert_batches_equal(compiled, reference):
+    for name in ("amsi", "potential", "amsip", "ranks", "volumes", "manipulability", "min_clearance_m", "contact"):
+        np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name), err_msg=name)
+    np.testing.assert_array_equal(compiled.clearances.clearance_m, reference.clearances.clearance_m)
+    np.testing.assert_array_equal(compiled.clearances.segment_fraction, reference.clearances.segment_fraction)
+    np.testing.assert_array_equal(compiled.clearances.gradient, reference.clearances.gradient)
+    assert compiled.clearances.link_indices == reference.clearances.link_indices
+
+
+@pytest.mark.parametrize("variant", ["plain", "barrier", "weights", "no_obstacles"])
+def test_compiled_amsip_equals_the_numpy_reference_bitwise(robot, variant):
+    from avoidman_ros.core.potential import JointLimitBarrier
+
+    obstacles = () if variant == "no_obstacles" else _scene(robot)
+    # A wide potential so that U, the floor and contacts all occur among the configurations.
+    firas = FirasPotential(2e-3, 0.3, floor_distance_m=0.02)
+    barrier = None
+    if variant == "barrier":
+        barrier = JointLimitBarrier(robot.lower_limits_rad, robot.upper_limits_rad, 1e-3, 0.5)
+    weights = np.linspace(0.5, 2.0, robot.nq - 1) if variant == "weights" else None
+    evaluator = AmsipEvaluator(
+        robot, ObstaclePotential(obstacles, firas, robot.link_radius_m, range(1, robot.nq)), barrier, weights
+    )
+    q_all = _configurations(robot, count=96, seed=21)
+    for exact in (True, False):
+        compiled = evaluator.compute_batch(q_all, exact_clearances=exact)
+        _assert_batches_equal(compiled, evaluator.compute_batch_reference(q_all, exact_clearances=exact))
+        if variant == "plain" and exact:
+            assert compiled.contact.any()  # the cap is exercised
+            assert np.any(compiled.potential < 0.0)
+        for b in (0, len(q_all) - 1):  # one configuration, as the truth monitor asks
+            one = evaluator.compute_batch(q_all[b], exact_clearances=exact)
+            _assert_batches_equal(one, evaluator.compute_batch_reference(q_all[b : b + 1], exact_clearances=exact))

@@ -10,10 +10,12 @@ U → −∞ as ρ → 0⁺ (bounded only by the linear floor of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from avoidman_ros.core import avoidance
 from avoidman_ros.core.avoidance import (
     AvoidanceEllipsoid,
     compute_amsi,
@@ -24,8 +26,10 @@ from avoidman_ros.core.avoidance import (
     compute_null_space_projector,
     intermediate_tip_jacobians,
 )
+from avoidman_ros.core.compiled import kernel, pairwise_sum
 from avoidman_ros.core.potential import JointLimitBarrier, LinkClearances, ObstaclePotential
-from avoidman_ros.core.robot import Robot
+from avoidman_ros.core.robot import Robot, TaskKind
+from avoidman_ros.core.segment_kernels import _pair_distance
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,16 @@ class AmsipEvaluator:
             raise ValueError(f"link_weights must be {robot.nq - 1} non-negative numbers, got {weights.tolist()}")
         self.link_weights: np.ndarray = weights
         self.nominal_ranks: np.ndarray = _generic_ranks(robot)
+        # The compiled path (:func:`_evaluate`) adds E = Σ a_i V_i in order. numpy's ``V @ a``
+        # (BLAS) adds in an order that equals this bit for bit when every a_i is 1 (exact
+        # products) and either at most two volumes can be nonzero (a sum of two is order-free)
+        # or there are at most three links (measured: the same bits on 10⁶ random rows); for
+        # other weights E is left to numpy, after the kernel.
+        nonzero_links = int(np.count_nonzero(self.nominal_ranks > 0))
+        self._amsi_compiled: bool = bool(np.all(weights == 1.0)) and (nonzero_links <= 2 or weights.size <= 3)
+        self._nominal: np.ndarray = np.ascontiguousarray(self.nominal_ranks, dtype=np.int64)
+        self._planar: bool = robot.task_kind is TaskKind.PLANAR_POSITION
+        self._no_barrier: np.ndarray = np.zeros(0)
 
     def compute_amsip(self, configurations: np.ndarray) -> np.ndarray:
         """AMSIP only, (B,): equal to ``compute_batch(configurations).amsip``, computed faster.
@@ -96,11 +110,85 @@ class AmsipEvaluator:
     def compute_batch(self, configurations: np.ndarray, exact_clearances: bool = True) -> AmsipBatch:
         """AMSIP of a batch of configurations (B, n), with its parts.
 
+        Kinematics, volumes, clearances, potential and S are evaluated by two compiled calls
+        (:meth:`~avoidman_ros.core.kinematics.SerialChainKinematics.compute_state_and_jacobians`,
+        :func:`_evaluate`) with the operations, and operation order, of
+        :meth:`compute_batch_reference` (same bits; tests). The rare rows that need the SVD
+        path of :func:`~avoidman_ros.core.avoidance.compute_batch_avoidance_volumes` are
+        redone in numpy.
+
         Args:
             configurations: Joint angles in rad, (B, n).
             exact_clearances: False: clearances beyond the influence distance are +inf
                 (see :meth:`compute_amsip`); the AMSIP and contact flags are unchanged.
         """
+        robot = self.robot
+        q = np.asarray(configurations, dtype=float)
+        if q.ndim != 2 or not q.flags.c_contiguous:
+            q = np.ascontiguousarray(np.atleast_2d(q))
+        batch = q.shape[0]
+        if robot.nq - robot.task_dimension <= 0:  # no redundancy: the reference is as cheap
+            return self.compute_batch_reference(q, exact_clearances)
+        state, point_jacobians = robot.kinematics.compute_state_and_jacobians(q)
+        if self._planar:
+            task_jacobians = point_jacobians[:, -1, :2, :]  # what task_jacobian_from_hand keeps
+        else:
+            task_jacobians = robot.compute_batch_task_jacobians(state, point_jacobians)
+        potential_model = self.obstacle_potential
+        firas = potential_model.firas
+        links = potential_model._checked_links(state)
+        obstacle_set = potential_model.obstacle_set
+        link_count, obstacle_count = links.shape[0], len(obstacle_set)
+        barrier = self._no_barrier
+        if self.joint_limit_barrier is not None:
+            barrier = self.joint_limit_barrier.compute_value(q)
+        shape = (batch, link_count, obstacle_count)
+        clearance, fraction, gradient = np.empty(shape), np.empty(shape), np.empty(shape + (3,))
+        tip_count = point_jacobians.shape[1] - 2
+        ranks = np.empty((batch, tip_count), dtype=np.int64)
+        volumes = np.empty((batch, tip_count))
+        manipulability = np.empty(batch)
+        fallback = np.empty(batch, dtype=np.bool_)
+        # scalars: potential, min clearance, depth, amsi, amsip; contact as a float flag
+        scalars = np.empty((6, batch))
+        _evaluate(
+            point_jacobians, task_jacobians, robot.workspace_dimension, self._nominal, avoidance._BALL_VOLUMES,
+            float(avoidance.DEFAULT_RANK_TOLERANCE), avoidance._QR_SUSPICION_RATIO,
+            state.joint_origins_m, state.hand_position_m, links, obstacle_set._packed_kinds,
+            obstacle_set._packed_rows, potential_model.link_radius_m,
+            math.inf if exact_clearances else potential_model.near_cutoff_m,
+            0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m, firas.influence_distance_m,
+            firas.floor_distance_m, self.link_weights, barrier, self.joint_limit_barrier is not None,
+            ranks, volumes, manipulability, fallback, clearance, fraction, gradient, scalars,
+        )
+        potential, min_clearance, depth, amsi, amsip = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
+        contact = scalars[5] != 0.0
+        recompose = not self._amsi_compiled
+        if fallback.any():
+            rows = np.flatnonzero(fallback)
+            ranks[rows], volumes[rows], manipulability[rows] = avoidance._reference_avoidance_volumes(
+                intermediate_tip_jacobians(point_jacobians[rows], robot.workspace_dimension),
+                task_jacobians[rows], self._nominal, avoidance.DEFAULT_RANK_TOLERANCE,
+            )
+            recompose = True
+        if recompose:  # the reference's composition, in numpy
+            amsi = compute_amsi(volumes, self.link_weights)
+            amsip = amsi + potential
+            amsip = np.where(contact, np.minimum(amsip, -(1.0 + depth)), amsip)
+        return AmsipBatch(
+            amsi=amsi,
+            potential=potential,
+            amsip=amsip,
+            ranks=ranks,
+            volumes=volumes,
+            manipulability=manipulability,
+            min_clearance_m=min_clearance,
+            contact=contact,
+            clearances=LinkClearances(clearance, fraction, gradient, potential_model.link_indices),
+        )
+
+    def compute_batch_reference(self, configurations: np.ndarray, exact_clearances: bool = True) -> AmsipBatch:
+        """:meth:`compute_batch` by numpy array operations (the reference of the compiled path)."""
         q = np.atleast_2d(np.asarray(configurations, dtype=float))
         state = self.robot.compute_chain_state(q)
         point_jacobians = self.robot.kinematics.compute_link_point_jacobians(state)
@@ -172,3 +260,87 @@ def _generic_ranks(robot: Robot, sample_count: int = 32) -> np.ndarray:
         )
         _NOMINAL_RANK_CACHE[key] = compute_nominal_ranks(matrices)
     return _NOMINAL_RANK_CACHE[key]
+
+
+@kernel
+def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, ball_volumes, rank_tolerance,
+              suspicion_ratio, origins, hand_position, links, kinds, rows, radius_m, cutoff_m, half_gain,
+              negative_gain, inverse_influence, influence_m, floor_m, weights, barrier, use_barrier,
+              ranks, volumes, manipulability, fallback, clearance, fraction, gradient, scalars):
+    """Everything of :meth:`AmsipEvaluator.compute_batch` after the kinematics, one configuration at a time.
+
+    Each step repeats the numpy reference's operations in its order, so the results are the same
+    bits: the volumes (:func:`~avoidman_ros.core.avoidance._compute_volumes`), the capsule
+    clearances (:func:`~avoidman_ros.core.segment_kernels.compute_capsule_clearances`), the
+    FIRAS energy of every pair as in :meth:`FirasPotential.compute_value_and_derivative`
+    (003 eq.22), U = 0 − Σu with numpy's summation order (:func:`pairwise_sum`), the joint-limit
+    barrier added after, the penetration depth, S = E + U (000 eq.22) and the contact cap.
+
+    ``scalars`` rows: U, min clearance, depth, E, S, contact (1.0/0.0). E and S of rows with
+    ``fallback`` set are placeholders (the caller redoes them).
+    """
+    avoidance._compute_volumes(
+        point_jacobians[:, 1:-1, :workspace_dimension, :], task_jacobians, nominal, ball_volumes, rank_tolerance,
+        suspicion_ratio, ranks, volumes, manipulability, fallback,
+    )
+    batch, link_count, obstacle_count = clearance.shape
+    joints = origins.shape[1]
+    pair_count = link_count * obstacle_count
+    energies = np.empty(pair_count)
+    depths = np.empty(pair_count)
+    scratch = np.empty(25)  # work space of the box and cylinder kernels
+    for b in range(batch):
+        lowest = np.inf
+        for l in range(link_count):
+            link = links[l]
+            sx, sy, sz = origins[b, link - 1, 0], origins[b, link - 1, 1], origins[b, link - 1, 2]
+            if link < joints:
+                ex, ey, ez = origins[b, link, 0], origins[b, link, 1], origins[b, link, 2]
+            else:
+                ex, ey, ez = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
+            dx, dy, dz = ex - sx, ey - sy, ez - sz
+            for k in range(obstacle_count):
+                sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, cutoff_m)
+                rho = sd - radius_m
+                clearance[b, l, k] = rho
+                fraction[b, l, k] = t
+                gradient[b, l, k, 0] = gx
+                gradient[b, l, k, 1] = gy
+                gradient[b, l, k, 2] = gz
+                # FIRAS u(ρ), linear below the floor, 0 beyond ρ₀ (np.where picks, NaN → 0).
+                pair = l * obstacle_count + k
+                if rho <= influence_m:
+                    clipped = rho if rho >= floor_m or math.isnan(rho) else floor_m
+                    excess = 1.0 / clipped - inverse_influence
+                    value = half_gain * (excess * excess)
+                    if rho < floor_m:
+                        slope = negative_gain * excess / (clipped * clipped)
+                        value = value + slope * (rho - floor_m)
+                    energies[pair] = value
+                else:
+                    energies[pair] = 0.0
+                depths[pair] = -rho if -rho > 0.0 or math.isnan(rho) else 0.0
+                if rho < lowest or math.isnan(rho):
+                    if not math.isnan(lowest):
+                        lowest = rho
+        potential = 0.0 - (0.0 + pairwise_sum(energies, 0, pair_count))
+        if use_barrier:
+            potential = potential + barrier[b]
+        depth = 0.0 + pairwise_sum(depths, 0, pair_count)
+        amsi = 0.0
+        for l in range(volumes.shape[1]):
+            amsi += volumes[b, l] * weights[l]
+        amsip = amsi + potential
+        contact = lowest <= 0.0
+        if contact:
+            cap = -(1.0 + depth)
+            if math.isnan(amsip) or math.isnan(cap):
+                amsip = math.nan
+            elif cap < amsip:
+                amsip = cap
+        scalars[0, b] = potential
+        scalars[1, b] = lowest
+        scalars[2, b] = depth
+        scalars[3, b] = amsi
+        scalars[4, b] = amsip
+        scalars[5, b] = 1.0 if contact else 0.0
