@@ -299,3 +299,18 @@ def test_compiled_amsip_equals_the_numpy_reference_bitwise(robot, variant):
         for b in (0, len(q_all) - 1):  # one configuration, as the truth monitor asks
             one = evaluator.compute_batch(q_all[b], exact_clearances=exact)
             _assert_batches_equal(one, evaluator.compute_batch_reference(q_all[b : b + 1], exact_clearances=exact))
+
+
+@pytest.mark.parametrize("samples", [1, 7])
+def test_compiled_transition_clearances_equal_the_reference_bitwise(robot, samples):
+    from avoidman_ros.core.planner import compute_transition_clearances, compute_transition_clearances_reference
+
+    evaluator = AmsipEvaluator(
+        robot, ObstaclePotential(_scene(robot), FirasPotential(1e-3, 0.2), robot.link_radius_m, range(1, robot.nq))
+    )
+    starts = _configurations(robot, count=30, seed=4)
+    ends = starts[::-1] + 0.3
+    compiled = compute_transition_clearances(robot, evaluator, starts, ends, samples)
+    reference = compute_transition_clearances_reference(robot, evaluator, starts, ends, samples, chunk_size=50)
+    np.testing.assert_array_equal(compiled, reference)
+    assert np.any(compiled <= 0.0)  # contacts among the edges

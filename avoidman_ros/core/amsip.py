@@ -27,7 +27,11 @@ from avoidman_ros.core.avoidance import (
     intermediate_tip_jacobians,
 )
 from avoidman_ros.core.compiled import kernel, pairwise_sum
-from avoidman_ros.core.potential import JointLimitBarrier, LinkClearances, ObstaclePotential
+from avoidman_ros.core.potential import (
+    JointLimitBarrier,
+    LinkClearances,
+    ObstaclePotential,
+)
 from avoidman_ros.core.robot import Robot, TaskKind
 from avoidman_ros.core.segment_kernels import _pair_distance
 
@@ -136,7 +140,7 @@ class AmsipEvaluator:
             task_jacobians = robot.compute_batch_task_jacobians(state, point_jacobians)
         potential_model = self.obstacle_potential
         firas = potential_model.firas
-        links = potential_model._checked_links(state)
+        links = potential_model._checked_links(robot.nq)
         obstacle_set = potential_model.obstacle_set
         link_count, obstacle_count = links.shape[0], len(obstacle_set)
         barrier = self._no_barrier

@@ -28,6 +28,7 @@ import abc
 import ctypes
 import dataclasses
 import itertools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -42,13 +43,19 @@ from avoidman_ros.core.amsip import AmsipEvaluator
 from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.ik import (
-    make_redundancy_parametrization,
     IKSolution,
     Pa10Target,
     RedundancyParametrization,
+    make_redundancy_parametrization,
 )
-from avoidman_ros.core.potential import FirasPotential, JointLimitBarrier, ObstaclePotential
+from avoidman_ros.core.kinematics import _compute_chain
+from avoidman_ros.core.potential import (
+    FirasPotential,
+    JointLimitBarrier,
+    ObstaclePotential,
+)
 from avoidman_ros.core.robot import HandTarget, Robot, TaskKind
+from avoidman_ros.core.segment_kernels import _pair_distance
 
 #: Fitness function of the GA: (parameters (P, d), branches (P,)) -> (fitness (P,), feasible (P,))
 #: or (fitness, feasible, configurations (P, n), amsip (P,)) to attach payloads to the peaks.
@@ -1774,6 +1781,37 @@ def compute_transition_clearances(
     if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
         return result
     fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
+    potential = evaluator.obstacle_potential
+    kinematics = robot.kinematics
+    obstacle_set = potential.obstacle_set
+    links = potential._checked_links(n)
+    # One compiled call: samples, their FK and every (link, primitive) pair, edge by edge (the
+    # chunks of :func:`compute_transition_clearances_reference` only bound its memory).
+    _transition_clearances(
+        np.ascontiguousarray(starts), np.ascontiguousarray(ends), fractions, kinematics._constant,
+        kinematics._cosine, kinematics._sine, kinematics._hand, kinematics.axes, links, obstacle_set._packed_kinds,
+        obstacle_set._packed_rows, potential.link_radius_m, result,
+    )
+    return result
+
+
+def compute_transition_clearances_reference(
+    robot: Robot,
+    evaluator: AmsipEvaluator,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    sample_count: int,
+    chunk_size: int = 8192,
+) -> np.ndarray:
+    """:func:`compute_transition_clearances` by batched numpy FK and clearance queries (the reference)."""
+    n = robot.nq
+    starts = np.asarray(starts, dtype=float).reshape(-1, n)
+    ends = np.asarray(ends, dtype=float).reshape(-1, n)
+    edge_count = starts.shape[0]
+    result = np.full(edge_count, np.inf)
+    if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
+        return result
+    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
     edges_per_chunk = max(1, chunk_size // sample_count)
     for first in range(0, edge_count, edges_per_chunk):
         a, b = starts[first : first + edges_per_chunk], ends[first : first + edges_per_chunk]
@@ -1782,6 +1820,47 @@ def compute_transition_clearances(
         per_link = evaluator.obstacle_potential.compute_clearances(state).minimum_per_link()  # (e·M, L)
         result[first : first + a.shape[0]] = per_link.reshape(a.shape[0], -1).min(axis=-1)
     return result
+
+
+@kernel
+def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand, axes, links, kinds, rows,
+                           radius_m, result):
+    """Smallest capsule clearance over the interior samples of every edge (compiled).
+
+    Sample s of edge e is ``a + f_s (b − a)`` (the reference's operations); its FK is
+    :func:`~avoidman_ros.core.kinematics._compute_chain`, its pairs
+    :func:`~avoidman_ros.core.segment_kernels._pair_distance`; ``result[e]`` is the minimum
+    (NaN if any clearance is NaN, as ``np.min``).
+    """
+    edge_count, joints = starts.shape
+    sample_count = fractions.shape[0]
+    samples = np.empty((sample_count, joints))
+    origins = np.empty((sample_count, joints, 3))
+    world_axes = np.empty((sample_count, joints, 3))
+    hand_position = np.empty((sample_count, 3))
+    hand_rotation = np.empty((sample_count, 3, 3))
+    scratch = np.empty(25)
+    for e in range(edge_count):
+        for s in range(sample_count):
+            for j in range(joints):
+                samples[s, j] = starts[e, j] + fractions[s] * (ends[e, j] - starts[e, j])
+        _compute_chain(samples, constant, cosine, sine, hand, axes, origins, world_axes, hand_position, hand_rotation)
+        lowest = np.inf
+        for s in range(sample_count):
+            for l in range(links.shape[0]):
+                link = links[l]
+                sx, sy, sz = origins[s, link - 1, 0], origins[s, link - 1, 1], origins[s, link - 1, 2]
+                if link < joints:
+                    ex, ey, ez = origins[s, link, 0], origins[s, link, 1], origins[s, link, 2]
+                else:
+                    ex, ey, ez = hand_position[s, 0], hand_position[s, 1], hand_position[s, 2]
+                dx, dy, dz = ex - sx, ey - sy, ez - sz
+                for k in range(kinds.shape[0]):
+                    sd = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, np.inf)[0]
+                    rho = sd - radius_m
+                    if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
+                        lowest = rho
+        result[e] = lowest
 
 
 # ==============================================================================================

@@ -174,8 +174,8 @@ class ObstaclePotential:
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
-        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, self._checked_links(state),
-                                   self.link_indices, math.inf)
+        links = self._checked_links(state.joint_origins_m.shape[1])
+        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, links, self.link_indices, math.inf)
 
     def compute_near_clearances(self, state: ChainState) -> LinkClearances:
         """Like :meth:`compute_clearances`, exact only where the potential can be nonzero.
@@ -189,18 +189,22 @@ class ObstaclePotential:
         This is the fast path of the potential controller (one configuration, few near pairs).
         """
         # The bare segment's distance is the capsule's plus the radius.
-        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, self._checked_links(state),
-                                   self.link_indices, self.near_cutoff_m)
+        links = self._checked_links(state.joint_origins_m.shape[1])
+        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, links, self.link_indices,
+                                   self.near_cutoff_m)
 
     @property
     def near_cutoff_m(self) -> float:
         """Slab cutoff of the bare segments in :meth:`compute_near_clearances`: ρ₀ + radius, m."""
         return float(self.firas.influence_distance_m + self.link_radius_m)
 
-    def _checked_links(self, state: ChainState) -> np.ndarray:
-        # The kernel does not bounds-check: a link beyond the chain must fail here.
-        if self._last_link > state.joint_origins_m.shape[1]:
-            raise IndexError(f"link indices must be in 1..{state.joint_origins_m.shape[1]}, got {list(self.link_indices)}")
+    def _checked_links(self, joint_count: int) -> np.ndarray:
+        """The subject links as int64, checked against a chain of ``joint_count`` joints.
+
+        The compiled kernels do not bounds-check: a link beyond the chain must fail here.
+        """
+        if self._last_link > joint_count:
+            raise IndexError(f"link indices must be in 1..{joint_count}, got {list(self.link_indices)}")
         return self._link_array
 
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
