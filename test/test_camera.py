@@ -169,3 +169,66 @@ def test_invalid_windows_are_rejected():
     camera = CameraWindow("sphere", radius_m=1.0)
     with pytest.raises(ValueError, match="preview_time_s"):
         camera.compute_measurement(0.0, np.zeros(3), LINE, World(), 0.0, 1)
+
+
+def _coal_intersects(camera: CameraWindow, center: np.ndarray, primitive) -> bool:
+    """The box window test by coal alone (the reference of the compiled fast test)."""
+    import coal
+
+    from avoidman_ros.core.camera import CONTACT_MARGIN_M, _IDENTITY, _transform, to_coal_shape
+
+    shape, placement = to_coal_shape(primitive)
+    request = coal.CollisionRequest()
+    request.security_margin = CONTACT_MARGIN_M
+    return bool(coal.collide(camera._window_shape, _transform(_IDENTITY, center), shape, placement, request, coal.CollisionResult()))
+
+
+def test_box_window_fast_test_agrees_with_coal_and_defers_near_contact():
+    from avoidman_ros.core.camera import DECISION_TOLERANCE_M, _box_window_overlap, _overlap_row
+
+    rng = np.random.default_rng(7)
+    camera = CameraWindow("box", half_extents_m=[1.3, 0.9, 0.5])
+    decided = {0: 0, 1: 0, -1: 0}
+    for _ in range(3000):
+        kind = rng.integers(3)
+        center = rng.uniform(-2.5, 2.5, 3)
+        rotation = rpy_to_rotation(rng.uniform(-np.pi, np.pi, 3))
+        if kind == 0:
+            primitive = Sphere(center, rng.uniform(0.05, 1.0))
+        elif kind == 1:
+            primitive = Box(center, rng.uniform(0.05, 1.0, 3), rotation)
+        else:
+            primitive = Cylinder(center, rng.uniform(0.02, 0.6), rng.uniform(0.05, 1.0), rotation)
+        window_center = rng.uniform(-0.3, 0.3, 3)
+        code, row = _overlap_row(primitive)
+        answer = _box_window_overlap(window_center, camera.half_extents_m, code, row, DECISION_TOLERANCE_M)
+        decided[answer] += 1
+        expected = _coal_intersects(camera, window_center, primitive)
+        if answer >= 0:
+            assert (answer == 1) is expected
+        assert camera._intersects_at(window_center, primitive) is expected
+    assert decided[0] > 300 and decided[1] > 300  # both fast answers are exercised
+    # Touching within the tolerance is always left to coal.
+    for gap in (0.0, 1e-9, 0.5 * DECISION_TOLERANCE_M, -0.5 * DECISION_TOLERANCE_M):
+        box = Box(np.array([1.3 + 0.5 + gap, 0.0, 0.0]), np.array([0.5, 0.5, 0.5]))
+        code, row = _overlap_row(box)
+        assert _box_window_overlap(np.zeros(3), camera.half_extents_m, code, row, DECISION_TOLERANCE_M) == -1
+        assert camera.intersects(np.zeros(3), box) is _coal_intersects(camera, np.zeros(3), box)
+    assert _overlap_row(Capsule(np.zeros(3), np.ones(3), 0.1)) is None  # capsules and half-spaces: coal only
+    assert _overlap_row(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0)) is None
+
+
+def test_measurement_float_paths_equal_the_array_paths():
+    # Visible targets by comparisons on floats against contains_points (numpy), over many hand positions.
+    camera = CameraWindow("box", half_extents_m=[1.5, 1.0, 1.0], offset_m=[0.25, 0.0, 0.0])
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        time_s = float(rng.uniform(-1.0, 12.0))
+        hand_position = hand(min(max(time_s, 0.0), 10.0)) + rng.normal(0.0, 0.5, 3)
+        measurement = camera.compute_measurement(time_s, hand_position, LINE, World(), 0.4, 6)
+        targets = LINE.compute_targets(measurement.future_times_s)
+        expected = camera.contains_points(hand_position, targets.position_m)
+        assert [target is not None for target in measurement.future_targets] == expected.tolist()
+        for target, position in zip(measurement.future_targets, targets.position_m):
+            if target is not None:
+                assert target.position_m.tobytes() == position.tobytes()

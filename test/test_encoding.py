@@ -70,3 +70,19 @@ def test_step_time_from_integer_nanoseconds():
     assert step_time_s(0, 0.03) == 0.0
     assert step_time_s(1000, 0.03) == 30_000_000_000 * 1e-9
     assert step_time_s(7, 0.03) == 210_000_000 * 1e-9
+
+
+def test_memoised_target_round_trip_equals_encode_then_decode():
+    from avoidman_ros.core.encoding import decode_target, encode_target, round_trip_target
+
+    rng = np.random.default_rng(2)
+    approaches = [rng.normal(size=3) for _ in range(200)]
+    approaches += [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0]), np.array([-0.0, 0.0, -1.0]),
+                   np.array([0.0, -0.0, 1.0]), np.array([1.0, 0.0, 0.0]), np.array([0.95, -0.0, 0.3])]
+    for approach in approaches + approaches:  # the second pass is served from the memo
+        target = HandTarget(rng.normal(size=3), approach / np.linalg.norm(approach))
+        expected = decode_target(*encode_target(target))
+        received = round_trip_target(target)
+        assert received.position_m.tobytes() == expected.position_m.tobytes()
+        assert received.approach.tobytes() == expected.approach.tobytes()
+        assert received.position_m is not target.position_m

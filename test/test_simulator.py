@@ -183,3 +183,69 @@ def test_invalid_parameters(planar4):
         KinematicSimulator(planar4, actuator_time_constant_s=-1.0)
     with pytest.raises(ValueError, match="q0"):
         KinematicSimulator(planar4).reset(np.zeros(3))
+
+
+@pytest.mark.parametrize("tau, substeps", [(0.0, 1), (0.0, 3), (0.1, 1), (0.05, 4)])
+def test_float_step_equals_the_array_step_bit_for_bit(pa10, tau, substeps):
+    # step() runs on Python floats; _step_arrays is its numpy form. Commands well inside, at and
+    # beyond the speed limits, NaN, ±inf and signed zeros; states at and beyond the joint limits.
+    floats = KinematicSimulator(pa10, step_s=STEP_S, actuator_time_constant_s=tau, substeps=substeps)
+    arrays = KinematicSimulator(pa10, step_s=STEP_S, actuator_time_constant_s=tau, substeps=substeps)
+    rng = np.random.default_rng(11)
+    limits = pa10.velocity_limits_rad_s
+    lower, upper = pa10.lower_limits_rad, pa10.upper_limits_rad
+    for episode in range(20):
+        q0 = rng.uniform(lower, upper)
+        pushed = int(rng.integers(7))  # starts at a limit and is commanded beyond it
+        q0[pushed] = upper[pushed] if episode % 2 else lower[pushed]
+        velocity0 = rng.normal(0.0, 1.0, 7) if tau > 0.0 else None
+        floats.reset(q0, velocity0=velocity0)
+        arrays.reset(q0, velocity0=velocity0)
+        for _ in range(15):
+            command = rng.normal(0.0, 1.5, 7) * limits
+            command[pushed] = limits[pushed] if episode % 2 else -limits[pushed]
+            special = rng.integers(7)
+            command[special] = [np.nan, np.inf, -np.inf, 0.0, -0.0, limits[special], -limits[special] * (1 + 1e-13)][
+                rng.integers(7)
+            ]
+            a, b = floats.step(command), arrays._step_arrays(command)
+            for name in ("q", "velocity", "command", "speed_limited", "joint_limited"):
+                x, y = getattr(a, name), getattr(b, name)
+                assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), name
+            assert a.time_s == b.time_s
+            np.testing.assert_array_equal(a.min_clearance_m, b.min_clearance_m)
+    assert floats.joint_limit_hits == arrays.joint_limit_hits > 0
+    assert floats.speed_limit_hits == arrays.speed_limit_hits > 0
+    # Signed zeros at the clamps follow np.clip with array bounds.
+    from avoidman_ros.core.simulator import _clip
+
+    for value, low, high in [(-0.0, 0.0, 1.0), (0.0, -0.0, 1.0), (-0.0, -1.0, 0.0), (0.0, -1.0, -0.0), (np.nan, 0.0, 1.0)]:
+        expected = np.clip(np.array([value]), np.array([low]), np.array([high]))[0]
+        assert np.array([_clip(value, low, high)]).tobytes() == np.array([expected]).tobytes()
+
+
+def test_episode_records_the_simulators_own_collisions_from_the_monitor_clearances():
+    # The simulation stage takes the contacts from the truth monitor's AMSIP clearances: they
+    # must be the collision events and per-link minima of the simulator's own check. Random
+    # configurations around the start, many of them in contact with the overhead block.
+    from avoidman_ros.core.episode import SimulationStage
+    from avoidman_ros.core.scenario import load_scenario
+
+    scenario = load_scenario("planar_af")
+    robot = scenario.build_robot()
+    stage = SimulationStage(scenario, robot)
+    assert stage._shares_contacts
+    reference = KinematicSimulator(robot, step_s=scenario.simulation.step_s, world=scenario.world)
+    rng = np.random.default_rng(5)
+    collided = 0
+    for _ in range(150):
+        q = np.array(scenario.initial_q_rad) + rng.normal(0.0, 0.8, robot.nq)
+        stage.simulator.reset(q, t0=float(rng.uniform(0.0, 45.0)))
+        command = rng.normal(0.0, 0.3, robot.nq)
+        step, sample = stage.step(command)
+        events, minimum = reference.compute_contacts(step.q, step.time_s)
+        assert step.collisions == events
+        assert step.min_clearance_m.tobytes() == minimum.tobytes()
+        assert list(stage.simulator.collision_events) == list(events)
+        collided += bool(events)
+    assert collided > 5

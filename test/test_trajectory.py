@@ -161,3 +161,46 @@ def test_single_time_views_equal_the_batched_path_bitwise(scenario_name):
         target = trajectory.compute_target(time_s)
         np.testing.assert_array_equal(target.position_m, batch.position_m[index])
         np.testing.assert_array_equal(target.approach, batch.approach[index])
+
+
+def test_single_time_float_paths_equal_the_batched_numpy_path():
+    # compute_target, compute_task_velocity and compute_targets run lines and dwells on floats;
+    # the batched compute_positions / compute_velocities (numpy) are the reference, bit for bit.
+    from avoidman_ros.core.scenario import load_scenario
+
+    mixed = HandTrajectory(
+        [
+            DwellSegment(1.0),
+            LineSegment([0.1, -0.2, 0.3], [0.4, 0.5, -0.6], 3.0, approach=[0.0, 1.0, 0.0]),
+            DwellSegment(2.0, approach=[1.0, 0.0, 0.0]),
+            ArcSegment([0.4, 0.0, -0.6], 0.5, np.pi / 2, 0.2, [0.0, 0.0, 1.0], 2.0),
+            LineSegment([0.4 + 0.5 * np.cos(0.2), 0.5 * np.sin(0.2), -0.6], [-0.1, 0.2, 0.3], 2.5),
+            DwellSegment(0.5),
+        ]
+    )
+    trajectories = [planar_path(), mixed] + [load_scenario(name).trajectory for name in ("pa10_straight", "pa10_curve")]
+    rng = np.random.default_rng(4)
+    for trajectory in trajectories:
+        duration = trajectory.duration_s
+        times = np.concatenate([
+            rng.uniform(-2.0, duration + 2.0, 400), trajectory.start_times_s, trajectory.end_times_s,
+            [0.0, -0.0, duration, np.nextafter(duration, 0.0)], np.arange(0.0, duration, 0.03),
+        ])
+        for time_s in times.tolist():
+            single = np.array([time_s])
+            segment = trajectory._segment_indices(np.clip(single, 0.0, duration))[0]
+            target = trajectory.compute_target(time_s)
+            assert target.position_m.tobytes() == trajectory.compute_positions(single)[0].tobytes()
+            assert target.approach.tobytes() == trajectory._approaches[segment].tobytes()
+            batch = trajectory.compute_targets(single)
+            assert batch.position_m.tobytes() == trajectory.compute_positions(single).tobytes()
+            for kind in TaskKind:
+                expected = trajectory.compute_task_velocities(single, kind)[0]
+                velocity = trajectory.compute_task_velocity(time_s, kind)
+                assert velocity.shape == expected.shape and velocity.tobytes() == expected.tobytes()
+        for _ in range(100):
+            window = rng.uniform(-2.0, duration + 2.0, 3)
+            batch = trajectory.compute_targets(window)
+            assert batch.position_m.tobytes() == trajectory.compute_positions(window).tobytes()
+            indices = trajectory._segment_indices(np.clip(window, 0.0, duration))
+            assert batch.approach.tobytes() == trajectory._approaches[indices].tobytes()

@@ -16,6 +16,11 @@ Measurement (DESIGN.md, "Shared data types"):
   seen; a moving obstacle is updated while it stays in view and keeps its last pose after.
   "Inside" is an exact intersection test: sphere window → ``sd(centre) ≤ radius``; box window →
   a convex–convex GJK test with coal (touching counts).
+  The box test first asks a compiled kernel that settles every case clear by more than
+  :data:`DECISION_TOLERANCE_M` (a world-axis gap between the window and the primitive's bounding
+  box, or a point of the primitive inside the window); coal decides the rest, so the answer is
+  coal's (whose GJK tolerance is 1e-6 m) and coal only runs while a primitive is entering or
+  leaving the view.
 * Noise: each measurement adds fresh zero-mean Gaussian noise (std ``noise_std_m`` per axis) to
   the reported target positions and to the position of every obstacle seen in that
   measurement (the remembered pose keeps the noise of its last sighting). The generator is
@@ -33,6 +38,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Primitive, Sphere
 from avoidman_ros.core.robot import HandTarget
 from avoidman_ros.core.trajectory import HandTrajectory
@@ -43,6 +49,14 @@ WINDOW_SHAPES = ("box", "sphere")
 
 #: Touching the window counts as seen: coal's security margin (m) for the box test.
 CONTACT_MARGIN_M = 1e-9
+
+#: The box window's fast test answers only when the primitive is farther than this from
+#: touching the window (either way), m; closer cases go to coal. A hundred times coal's GJK
+#: tolerance (1e-6 m), so the fast answer is the one coal would give.
+DECISION_TOLERANCE_M = 1e-4
+
+# Primitive kinds of :func:`_box_window_overlap` and their parameter rows (see _overlap_row).
+_KIND_SPHERE, _KIND_BOX, _KIND_CYLINDER = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -112,6 +126,91 @@ def to_coal_shape(primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Tr
     raise TypeError(f"no coal shape for {type(primitive).__name__}")
 
 
+def _overlap_row(primitive: Primitive) -> tuple[int, np.ndarray] | None:
+    """Kind and parameters of a primitive for :func:`_box_window_overlap`, or None (coal only).
+
+    Row: centre (0:3), rotation row-major (3:12), then box half extents (12:15), cylinder radius
+    and half length (12, 13), or sphere radius (12).
+    """
+    row = np.zeros(15)
+    if isinstance(primitive, Sphere):
+        row[0:3], row[3:12], row[12] = primitive.center_m, _IDENTITY.ravel(), primitive.radius_m
+        return _KIND_SPHERE, row
+    if isinstance(primitive, Box):
+        row[0:3], row[3:12], row[12:15] = primitive.center_m, primitive.rotation.ravel(), primitive.half_extents_m
+        return _KIND_BOX, row
+    if isinstance(primitive, Cylinder):
+        row[0:3], row[3:12] = primitive.center_m, primitive.rotation.ravel()
+        row[12], row[13] = primitive.radius_m, primitive.half_length_m
+        return _KIND_CYLINDER, row
+    return None
+
+
+@kernel
+def _box_window_overlap(center: np.ndarray, half_extents: np.ndarray, kind: int, row: np.ndarray, tolerance: float) -> int:
+    """Whether a sphere, box or cylinder meets an axis-aligned box window, where that is clear.
+
+    Args:
+        center: Window centre, (3,) m.
+        half_extents: Window half side lengths along the world axes, (3,) m.
+        kind: ``_KIND_SPHERE``, ``_KIND_BOX`` or ``_KIND_CYLINDER``.
+        row: The primitive's parameters (:func:`_overlap_row`).
+        tolerance: Answer only cases farther than this from touching, m.
+
+    Returns:
+        0 when the primitive's world bounding box is more than ``tolerance`` away from the window
+        along some world axis (disjoint); 1 when the primitive's point closest to the window
+        centre lies inside the window by more than ``tolerance`` on every axis (they share that
+        point); -1 otherwise (undecided: ask coal).
+    """
+    px, py, pz = row[0], row[1], row[2]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = row[3], row[4], row[5], row[6], row[7], row[8], row[9], row[10], row[11]
+    # Bounding-box half sizes along the world axes.
+    if kind == 1:
+        hx, hy, hz = row[12], row[13], row[14]
+        ax = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
+        ay = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
+        az = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
+    elif kind == 2:
+        radius, half_length = row[12], row[13]
+        # A disc of radius r with unit normal a spans r·sqrt(1 − a_i²) along axis i.
+        ax = abs(r02) * half_length + radius * np.sqrt(max(0.0, 1.0 - r02 * r02))
+        ay = abs(r12) * half_length + radius * np.sqrt(max(0.0, 1.0 - r12 * r12))
+        az = abs(r22) * half_length + radius * np.sqrt(max(0.0, 1.0 - r22 * r22))
+    else:
+        ax = ay = az = row[12]
+    cx, cy, cz = center[0], center[1], center[2]
+    wx, wy, wz = half_extents[0], half_extents[1], half_extents[2]
+    if (abs(px - cx) - wx - ax > tolerance or abs(py - cy) - wy - ay > tolerance
+            or abs(pz - cz) - wz - az > tolerance):
+        return 0
+    # The primitive's point closest to the window centre, in the primitive's frame (R^T (c − p)).
+    dx, dy, dz = cx - px, cy - py, cz - pz
+    if kind == 0:
+        distance = np.sqrt(dx * dx + dy * dy + dz * dz)
+        scale = 1.0 if distance <= row[12] else row[12] / distance
+        qx, qy, qz = px + scale * dx, py + scale * dy, pz + scale * dz
+    else:
+        lx = r00 * dx + r10 * dy + r20 * dz
+        ly = r01 * dx + r11 * dy + r21 * dz
+        lz = r02 * dx + r12 * dy + r22 * dz
+        if kind == 1:
+            lx = min(max(lx, -row[12]), row[12])
+            ly = min(max(ly, -row[13]), row[13])
+            lz = min(max(lz, -row[14]), row[14])
+        else:
+            lz = min(max(lz, -row[13]), row[13])
+            radial = np.sqrt(lx * lx + ly * ly)
+            if radial > row[12]:
+                lx, ly = lx * (row[12] / radial), ly * (row[12] / radial)
+        qx = px + r00 * lx + r01 * ly + r02 * lz
+        qy = py + r10 * lx + r11 * ly + r12 * lz
+        qz = pz + r20 * lx + r21 * ly + r22 * lz
+    if abs(qx - cx) < wx - tolerance and abs(qy - cy) < wy - tolerance and abs(qz - cz) < wz - tolerance:
+        return 1
+    return -1
+
+
 class CameraWindow:
     """Camera window that moves with the hand, with obstacle memory and seeded noise.
 
@@ -173,9 +272,11 @@ class CameraWindow:
         self.seed: int = int(seed)
         self.rng: np.random.Generator = np.random.default_rng(self.seed)
         self.memory: dict[str, Primitive] = {}
-        self._coal_shapes: weakref.WeakKeyDictionary[Primitive, tuple[coal.CollisionGeometry, coal.Transform3s]] = (
-            weakref.WeakKeyDictionary()
-        )
+        self._sorted_ids: tuple[World, tuple[str, ...], tuple[str, ...]] | None = None
+        self._half_extents_list: tuple[float, ...] = () if self.half_extents_m is None else tuple(self.half_extents_m.tolist())
+        self._coal_shapes: weakref.WeakKeyDictionary[
+            Primitive, tuple[coal.CollisionGeometry, coal.Transform3s, tuple[int, np.ndarray] | None]
+        ] = weakref.WeakKeyDictionary()
 
     def clone(self, seed: int | None = None) -> "CameraWindow":
         """A fresh window with the same geometry and noise, empty memory, and the given seed."""
@@ -210,25 +311,43 @@ class CameraWindow:
 
     def intersects(self, hand_position_m: np.ndarray, primitive: Primitive) -> bool:
         """Whether any part of a primitive is inside the window (exact; touching counts)."""
-        center = self.compute_center(hand_position_m)
+        return self._intersects_at(self.compute_center(hand_position_m), primitive)
+
+    def _intersects_at(self, center: np.ndarray, primitive: Primitive) -> bool:
+        """:meth:`intersects` for the window centred at ``center`` (3,) m."""
         if self.shape == "sphere":
             return bool(primitive.compute_signed_distance(center) <= self.radius_m)
-        shape, placement = self._coal_shape(primitive)
+        shape, placement, overlap = self._coal_shape(primitive)
+        if overlap is not None:
+            decided = _box_window_overlap(center, self.half_extents_m, overlap[0], overlap[1], DECISION_TOLERANCE_M)
+            if decided >= 0:
+                return decided == 1
         request = coal.CollisionRequest()
         request.security_margin = CONTACT_MARGIN_M
         result = coal.CollisionResult()
         return bool(coal.collide(self._window_shape, _transform(_IDENTITY, center), shape, placement, request, result))
 
-    def _coal_shape(self, primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+    def _coal_shape(self, primitive: Primitive) -> tuple[coal.CollisionGeometry, coal.Transform3s, tuple[int, np.ndarray] | None]:
         # Primitives are immutable and static obstacles are the same objects every step:
-        # build each coal shape once.
+        # build each coal shape (and the fast test's parameters) once.
         cached = self._coal_shapes.get(primitive)
         if cached is None:
-            cached = to_coal_shape(primitive)
+            cached = (*to_coal_shape(primitive), _overlap_row(primitive))
             self._coal_shapes[primitive] = cached
         return cached
 
     # -- measurement -------------------------------------------------------------------------
+
+    def _sorted_memory_ids(self, world: World) -> tuple[str, ...]:
+        """Ids in memory in world order (unknown ids last); recomputed only when the keys change."""
+        keys = tuple(self.memory)
+        cached = self._sorted_ids
+        if cached is not None and cached[0] is world and cached[1] == keys:
+            return cached[2]
+        order = {identifier: rank for rank, identifier in enumerate(world.all_ids)}
+        ids = tuple(sorted(self.memory, key=lambda identifier: order.get(identifier, len(order))))
+        self._sorted_ids = (world, keys, ids)
+        return ids
 
     def _noisy(self, position_m: np.ndarray) -> np.ndarray:
         if self.noise_std_m == 0.0:
@@ -264,21 +383,28 @@ class CameraWindow:
         hand = np.asarray(hand_position_m, dtype=float).reshape(3)
         future_times = float(time_s) + preview_time_s * np.arange(1, int(preview_count) + 1, dtype=float)
         targets = trajectory.compute_targets(future_times)
-        visible = self.contains_points(hand, targets.position_m)
+        center = hand + self.offset_m
+        if self.shape == "box":
+            # contains_points on floats (the same subtraction, abs and comparison per axis).
+            cx, cy, cz = center.tolist()
+            hx, hy, hz = self._half_extents_list
+            visible = [abs(x - cx) <= hx and abs(y - cy) <= hy and abs(z - cz) <= hz
+                       for x, y, z in targets.position_m.tolist()]
+        else:
+            visible = self.contains_points(hand, targets.position_m).tolist()
         future_targets: list[HandTarget | None] = []
-        for index in range(len(targets)):
-            if visible[index]:
+        for index, seen in enumerate(visible):
+            if seen:
                 position = self._noisy(targets.position_m[index])
                 future_targets.append(HandTarget(position, targets.approach[index].copy()))
             else:
                 future_targets.append(None)
         for identifier, primitive in world.compute_identified_obstacles(time_s):
-            if self.intersects(hand, primitive):
+            if self._intersects_at(center, primitive):
                 if self.noise_std_m > 0.0:
                     primitive = translate_primitive(primitive, self.rng.normal(0.0, self.noise_std_m, size=3))
                 self.memory[identifier] = primitive
-        order = {identifier: rank for rank, identifier in enumerate(world.all_ids)}
-        ids = tuple(sorted(self.memory, key=lambda identifier: order.get(identifier, len(order))))
+        ids = self._sorted_memory_ids(world)
         return Measurement(
             time_s=float(time_s),
             future_times_s=future_times,

@@ -202,9 +202,24 @@ def decode_target(position_m: np.ndarray, quaternion_xyzw: np.ndarray) -> HandTa
     return HandTarget(np.array(position_m, dtype=float), quaternion_to_rotation(np.asarray(quaternion_xyzw))[:, 2].copy())
 
 
+#: Approach after the Pose round trip, by the exact approach before it. The position crosses
+#: unchanged and the approach's round trip is a pure function of its three floats; a trajectory
+#: has one approach per segment, so this stays a handful of entries (bounded anyway).
+_ROUND_TRIPPED_APPROACHES: dict[bytes, tuple[float, float, float]] = {}
+_ROUND_TRIPPED_APPROACHES_MAX = 4096
+
+
 def round_trip_target(target: HandTarget) -> HandTarget:
-    """The target as a node receives it."""
-    return decode_target(*encode_target(target))
+    """The target as a node receives it (``decode_target(*encode_target(target))``, memoised on the approach)."""
+    # Keyed on the bytes, not the float values: −0.0 == 0.0 but may round-trip differently.
+    key = np.asarray(target.approach, dtype=float).tobytes()
+    received = _ROUND_TRIPPED_APPROACHES.get(key)
+    if received is None:
+        received = tuple(decode_target(*encode_target(target)).approach.tolist())
+        if len(_ROUND_TRIPPED_APPROACHES) >= _ROUND_TRIPPED_APPROACHES_MAX:
+            _ROUND_TRIPPED_APPROACHES.clear()
+        _ROUND_TRIPPED_APPROACHES[key] = received
+    return HandTarget(np.array(target.position_m, dtype=float), np.array(received))
 
 
 def time_to_nanoseconds(time_s: float) -> int:

@@ -15,6 +15,7 @@ Order within step k (time t_k = k·h):
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,6 +45,7 @@ from avoidman_ros.core.planner import (
 from avoidman_ros.core.potential import FirasPotential
 from avoidman_ros.core.robot import Robot, TaskKind
 from avoidman_ros.core.scenario import Scenario
+from avoidman_ros.core.potential import LinkClearances
 from avoidman_ros.core.simulator import KinematicSimulator, StepResult
 
 #: Modes whose controller consumes imaginary manipulators from the on-line planner.
@@ -145,21 +147,37 @@ class TruthMonitor:
 
     def compute_sample(self, step: StepResult) -> StepSample:
         """The sample of the arm after ``step``."""
+        return self.compute_sample_and_clearances(step)[0]
+
+    def compute_sample_and_clearances(self, step: StepResult) -> tuple[StepSample, LinkClearances]:
+        """The sample of the arm after ``step`` and the AMSIP evaluation's link clearances.
+
+        The clearances are those of the intermediate links 1..n−1 (capsules of the robot's link
+        radius) to ``world.compute_obstacles(step.time_s)``, (1, n−1, K) m: exactly what the
+        simulator's collision check computes for the same state, so the simulation stage
+        records its collisions from them instead of computing them a second time.
+        """
         time_s = step.time_s
         obstacles = tuple(self.scenario.world.compute_obstacles(time_s))
         result = self._evaluator_for(obstacles).compute_batch(step.q[None])
         position, rotation = self.robot.compute_hand_pose(step.q)
         target = self.scenario.trajectory.compute_target(time_s)
+        # np.linalg.norm(x) is sqrt(x.dot(x)) (BLAS, whose rounding a float sum would not
+        # reproduce); np.clip of one number is a comparison.
         if self.robot.task_kind is TaskKind.PLANAR_POSITION:
-            tracking = float(np.linalg.norm(target.position_m[:2] - position[:2]))
+            difference = target.position_m[:2] - position[:2]
+            tracking = math.sqrt(difference.dot(difference))
             approach_error = 0.0
         else:
-            tracking = float(np.linalg.norm(target.position_m - position))
-            cosine = float(np.clip(rotation[:, 2] @ target.approach, -1.0, 1.0))
+            difference = target.position_m - position
+            tracking = math.sqrt(difference.dot(difference))
+            cosine = float(rotation[:, 2] @ target.approach)
+            cosine = -1.0 if cosine < -1.0 else (1.0 if cosine > 1.0 else cosine)
             approach_error = float(np.arccos(cosine))
-        per_link = result.clearances.minimum_per_link()[0]
-        collided = tuple(int(link) for link, value in zip(result.clearances.link_indices, per_link) if value <= 0.0)
-        return StepSample(
+        clearances = result.clearances
+        per_link = clearances.minimum_per_link()[0]
+        collided = tuple(int(link) for link, value in zip(clearances.link_indices, per_link.tolist()) if value <= 0.0)
+        sample = StepSample(
             time_s=time_s,
             amsip=float(result.amsip[0]),
             manipulability=float(result.manipulability[0]),
@@ -170,6 +188,7 @@ class TruthMonitor:
             joint_limit_hits=int(np.count_nonzero(step.joint_limited)),
             speed_limit_hits=int(np.count_nonzero(step.speed_limited)),
         )
+        return sample, clearances
 
 
 @dataclass
@@ -305,11 +324,39 @@ class SimulationStage:
         self.simulator.reset(np.array(scenario.initial_q_rad, dtype=float))
         self.monitor: TruthMonitor = TruthMonitor(scenario, robot)
         self.step_count: int = int(round(scenario.simulation.duration_s / scenario.simulation.step_s))
+        # The monitor evaluates links 1..n−1 with the robot's link radius against the same world.
+        self._shares_contacts: bool = (
+            self.simulator.world is scenario.world and self.simulator.link_radius_m == robot.link_radius_m
+        )
 
     def step(self, command: np.ndarray) -> tuple[StepResult, StepSample]:
-        """Integrate one step and sample the arm."""
-        step = self.simulator.step(command)
-        return step, self.monitor.compute_sample(step)
+        """Integrate one step and sample the arm.
+
+        The collision check and the truth monitor's AMSIP evaluate the same links against the
+        same world at the same state, so the clearances are computed once (by the monitor) and
+        the simulator records its collisions from them: the same numbers as its own check.
+        """
+        if not self._shares_contacts:
+            step = self.simulator.step(command)
+            return step, self.monitor.compute_sample(step)
+        step = self.simulator.step(command, check_contacts=False)
+        sample, clearances = self.monitor.compute_sample_and_clearances(step)
+        if clearances.link_indices != self.simulator._links:  # another link set: the simulator's own check
+            collisions, min_clearance = self.simulator.compute_contacts(step.q, step.time_s)
+            self.simulator.collision_events.extend(collisions)
+        else:
+            collisions, min_clearance = self.simulator.record_contacts(clearances.clearance_m[0], step.time_s)
+        step = StepResult(
+            time_s=step.time_s,
+            q=step.q,
+            velocity=step.velocity,
+            command=step.command,
+            speed_limited=step.speed_limited,
+            joint_limited=step.joint_limited,
+            collisions=collisions,
+            min_clearance_m=min_clearance,
+        )
+        return step, sample
 
 
 #: Steps of the episode :func:`warm_up_kernels` runs.

@@ -44,12 +44,20 @@ from typing import Protocol
 import numpy as np
 
 from avoidman_ros.core.encoding import step_time_s
-from avoidman_ros.core.geometry import Primitive
+from avoidman_ros.core.geometry import ObstacleSet, Primitive
 from avoidman_ros.core.potential import compute_link_clearances
 from avoidman_ros.core.robot import Robot
 
 #: Relative slack on the speed limit before a command counts as clipped (rounding of scaling).
 SPEED_LIMIT_TOLERANCE = 1e-12
+
+
+def _clip(value: float, lower: float, upper: float) -> float:
+    """``np.clip`` of one element with array bounds: NaN stays NaN, a bound equal to the value wins."""
+    if value != value:
+        return value
+    value = value if value > lower else lower
+    return value if value < upper else upper
 
 
 class WorldLike(Protocol):
@@ -169,6 +177,10 @@ class KinematicSimulator:
         self._upper = np.asarray(robot.upper_limits_rad, dtype=float)
         self._speed_limits = np.asarray(robot.velocity_limits_rad_s, dtype=float)
         self._links = tuple(range(1, robot.nq))
+        self._lower_list: list[float] = self._lower.tolist()
+        self._upper_list: list[float] = self._upper.tolist()
+        self._speed_limit_list: list[float] = self._speed_limits.tolist()
+        self._obstacle_set: ObstacleSet | None = None
         self.reset(np.zeros(robot.nq))
 
     def reset(self, q0: np.ndarray, t0: float = 0.0, velocity0: np.ndarray | None = None) -> None:
@@ -197,11 +209,16 @@ class KinematicSimulator:
         self.collision_events: list[CollisionEvent] = []
         self.step_count: int = 0
 
-    def step(self, command: np.ndarray) -> StepResult:
+    def step(self, command: np.ndarray, check_contacts: bool = True) -> StepResult:
         """Advance by h under a joint velocity command held over the step.
 
         Args:
             command: Joint velocity command u, (n,), rad/s.
+            check_contacts: False leaves the collision check to the caller, who then records it
+                with :meth:`record_contacts` (the episode's simulation stage takes the link
+                clearances from the truth monitor's AMSIP evaluation of the same state instead
+                of computing them twice); the result then has no collisions and
+                ``min_clearance_m`` None.
 
         Returns:
             The new state, what was clipped, and the collisions at the new time.
@@ -209,20 +226,49 @@ class KinematicSimulator:
         command = np.asarray(command, dtype=float)
         if command.shape != (self.robot.nq,):
             raise ValueError(f"command must have shape ({self.robot.nq},), got {command.shape}")
+        # The arithmetic runs on Python floats (n ≤ 7 joints: numpy's per-call overhead is ten
+        # times the work). Each line is the float form of the array expression in its comment,
+        # with the same IEEE operations in the same order, so the numbers are numpy's; the
+        # clamps follow np.clip with array bounds (a bound equal to the value wins, which only
+        # matters for the sign of a zero). _step_arrays is the array form, kept as the reference.
+        commands = command.tolist()
+        limits = self._speed_limit_list
         # A NaN component (a broken controller) holds its joint, like a drive rejecting the
         # command, and counts as clipped; otherwise it would turn q into NaN for the rest of the
         # episode. ±inf is clipped to the limit like any other too-fast command.
+        # speed_limited = isnan(u) | (|u| > v_max (1 + tol)); applied = clip(where(isnan(u), 0, u), −v_max, v_max)
+        speed_limited = [u != u or abs(u) > limit * (1.0 + SPEED_LIMIT_TOLERANCE) for u, limit in zip(commands, limits)]
+        applied = [_clip(0.0 if u != u else u, -limit, limit) for u, limit in zip(commands, limits)]
+        q, velocity = self._integrate_floats(self.q.tolist(), self.velocity.tolist(), applied)
+
+        above = [value > upper for value, upper in zip(q, self._upper_list)]
+        below = [value < lower for value, lower in zip(q, self._lower_list)]
+        joint_limited = [a or b for a, b in zip(above, below)]
+        q = [_clip(value, lower, upper) for value, lower, upper in zip(q, self._lower_list, self._upper_list)]
+        # Zero only the velocity that points into the limit (a lag actuator may be leaving it).
+        velocity = [0.0 if (a and v > 0.0) or (b and v < 0.0) else v for v, a, b in zip(velocity, above, below)]
+        return self._finish_step(
+            np.array(q), np.array(velocity), np.array(applied), np.array(speed_limited), np.array(joint_limited),
+            check_contacts,
+        )
+
+    def _step_arrays(self, command: np.ndarray) -> StepResult:
+        """:meth:`step` in numpy array operations (the reference its float form is tested against)."""
+        command = np.asarray(command, dtype=float)
         not_a_number = np.isnan(command)
         speed_limited = not_a_number | (np.abs(command) > self._speed_limits * (1.0 + SPEED_LIMIT_TOLERANCE))
         applied = np.clip(np.where(not_a_number, 0.0, command), -self._speed_limits, self._speed_limits)
         q, velocity = self._integrate(self.q, self.velocity, applied)
-
         above, below = q > self._upper, q < self._lower
         joint_limited = above | below
         q = np.clip(q, self._lower, self._upper)
-        # Zero only the velocity that points into the limit (a lag actuator may be leaving it).
         velocity = np.where((above & (velocity > 0.0)) | (below & (velocity < 0.0)), 0.0, velocity)
+        return self._finish_step(q, velocity, applied, speed_limited, joint_limited, True)
 
+    def _finish_step(
+        self, q: np.ndarray, velocity: np.ndarray, applied: np.ndarray, speed_limited: np.ndarray,
+        joint_limited: np.ndarray, check_contacts: bool,
+    ) -> StepResult:
         self.step_count += 1
         # From the integer step count in whole nanoseconds, as every node computes sim time, so
         # no process accumulates its own rounding.
@@ -230,8 +276,10 @@ class KinematicSimulator:
         self.q, self.velocity = q, velocity
         self.speed_limit_hits += int(np.count_nonzero(speed_limited))
         self.joint_limit_hits += int(np.count_nonzero(joint_limited))
-        collisions, min_clearance = self.compute_contacts(q, self.time_s)
-        self.collision_events.extend(collisions)
+        collisions, min_clearance = (), None
+        if check_contacts:
+            collisions, min_clearance = self.compute_contacts(q, self.time_s)
+            self.collision_events.extend(collisions)
         return StepResult(
             time_s=self.time_s,
             q=q.copy(),
@@ -257,8 +305,41 @@ class KinematicSimulator:
         if not obstacles:
             return (), np.full(len(self._links), np.inf)
         state = self.robot.compute_chain_state(np.asarray(q, dtype=float)[None, :])
-        clearances = compute_link_clearances(state, obstacles, self.link_radius_m, self._links)
-        clearance = clearances.clearance_m[0]  # (n-1, K)
+        clearances = compute_link_clearances(state, self._obstacle_set_for(obstacles), self.link_radius_m, self._links)
+        return self.compute_contacts_from_clearances(clearances.clearance_m[0], time_s)
+
+    def _obstacle_set_for(self, obstacles: tuple[Primitive, ...]) -> ObstacleSet:
+        # The world returns the same primitive objects while nothing moves: pack them once.
+        cached = self._obstacle_set
+        if cached is None or len(cached.primitives) != len(obstacles) or any(
+            a is not b for a, b in zip(obstacles, cached.primitives)
+        ):
+            cached = self._obstacle_set = ObstacleSet(obstacles)
+        return cached
+
+    def record_contacts(self, clearance_m: np.ndarray, time_s: float) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
+        """Record the collisions of a step made with ``check_contacts=False``.
+
+        Args:
+            clearance_m: Clearances of the intermediate links 1..n−1 (rows, in order) to the
+                primitives ``world.compute_obstacles(time_s)`` (columns), with this simulator's
+                link radius, (n−1, K) m: what :meth:`compute_contacts` computes.
+            time_s: The step's new time, s.
+
+        Returns:
+            ``(events, min_clearance (n−1,) m)`` as :meth:`compute_contacts`; the events are
+            appended to :attr:`collision_events`.
+        """
+        events, min_clearance = self.compute_contacts_from_clearances(clearance_m, time_s)
+        self.collision_events.extend(events)
+        return events, min_clearance
+
+    def compute_contacts_from_clearances(
+        self, clearance: np.ndarray, time_s: float
+    ) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
+        """The events and per-link minimum of :meth:`compute_contacts` from its clearances (n−1, K)."""
+        if clearance.shape[-1] == 0:
+            return (), np.full(len(self._links), np.inf)
         ids = None
         if hasattr(self.world, "compute_obstacle_ids"):
             ids = tuple(self.world.compute_obstacle_ids(time_s))
@@ -273,6 +354,32 @@ class KinematicSimulator:
             for row, column in zip(*np.nonzero(clearance <= 0.0))
         )
         return events, clearance.min(axis=1)
+
+    def _integrate_floats(
+        self, q: list[float], velocity: list[float], command: list[float]
+    ) -> tuple[list[float], list[float]]:
+        """:meth:`_integrate` on lists of floats (same operations, same order)."""
+        h = self.step_s / self.substeps
+        if self.actuator_time_constant_s == 0.0:
+            for _ in range(self.substeps):
+                q = [value + h * u for value, u in zip(q, command)]
+            return q, list(command)
+        rate = 1.0 / self.actuator_time_constant_s
+        sixth = h / 6.0
+        for _ in range(self.substeps):
+            next_q, next_v = [], []
+            for value, v, u in zip(q, velocity, command):
+                k1_v = rate * (u - v)
+                v2 = v + 0.5 * h * k1_v
+                k2_v = rate * (u - v2)
+                v3 = v + 0.5 * h * k2_v
+                k3_v = rate * (u - v3)
+                v4 = v + h * k3_v
+                k4_v = rate * (u - v4)
+                next_q.append(value + sixth * (v + 2.0 * v2 + 2.0 * v3 + v4))
+                next_v.append(v + sixth * (k1_v + 2.0 * k2_v + 2.0 * k3_v + k4_v))
+            q, velocity = next_q, next_v
+        return q, velocity
 
     def _integrate(self, q: np.ndarray, velocity: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Classical RK4 over h in ``substeps`` steps with the command held (zero-order hold)."""

@@ -274,6 +274,37 @@ class HandTargetBatch:
         return HandTarget(self.position_m[index].copy(), self.approach[index].copy())
 
 
+def _scalar_form(segment: object) -> tuple | None:
+    """Float form of a line or dwell for :func:`_scalar_position`, or None (arcs).
+
+    ``("line", start, end − start, duration, velocity)`` or ``("hold", position, velocity)``;
+    the differences and the velocity are computed component by component exactly as
+    :meth:`LineSegment.compute_positions` and :meth:`LineSegment.compute_velocities` compute them.
+    """
+    if isinstance(segment, LineSegment):
+        start, end = segment.start_m.tolist(), segment.end_m.tolist()
+        delta = tuple(e - s for s, e in zip(start, end))
+        velocity = tuple(d / segment.duration_s for d in delta)
+        return ("line", tuple(start), delta, segment.duration_s, velocity)
+    if isinstance(segment, _HoldSegment):
+        return ("hold", tuple(np.asarray(segment.position_m, dtype=float).tolist()), (0.0, 0.0, 0.0))
+    return None
+
+
+def _scalar_position(form: tuple, local_time_s: float) -> list[float]:
+    """Position at a time since the segment start, m: the float form of ``compute_positions``.
+
+    Line: ``start + clip(τ / T, 0, 1) · (end − start)`` per component (the clip keeps −0.0 as
+    ``np.clip`` does); dwell: its position.
+    """
+    if form[0] == "hold":
+        return list(form[1])
+    _, (sx, sy, sz), (dx, dy, dz), duration, _ = form
+    fraction = local_time_s / duration
+    fraction = 0.0 if fraction < 0.0 else (1.0 if fraction > 1.0 else fraction)
+    return [sx + fraction * dx, sy + fraction * dy, sz + fraction * dz]
+
+
 class HandTrajectory:
     """A continuous chain of segments starting at t = 0 (see the module docstring).
 
@@ -342,6 +373,13 @@ class HandTrajectory:
         self._start_position: np.ndarray = self._resolved[0].compute_positions(np.zeros(1))[0]
         last = self._resolved[-1]
         self._end_position: np.ndarray = last.compute_positions(np.array([last.duration_s]))[0]
+        # Scalar forms of the lines and dwells for one-time queries (the controller, camera and
+        # truth monitor ask for one to three times per step, where numpy's per-call overhead is
+        # ten times the arithmetic). They perform the same IEEE operations in the same order as
+        # the segments' numpy methods, so the numbers are identical; arcs keep numpy's cos / sin
+        # (math.cos need not round like numpy's) and go through the batched path.
+        self._scalar_segments: tuple = tuple(_scalar_form(segment) for segment in self._resolved)
+        self._approach_lists: tuple = tuple(tuple(row) for row in self._approaches.tolist())
 
     # -- queries -----------------------------------------------------------------------------
 
@@ -403,8 +441,32 @@ class HandTrajectory:
             Positions (B, 3) m and approaches (B, 3).
         """
         times = self._as_times(times_s)
+        fast = self._compute_scalar_positions(times.tolist())
+        if fast is not None:
+            positions, segment_list = fast
+            return HandTargetBatch(times.copy(), positions, self._approaches[segment_list])
         indices = self._segment_indices(np.clip(times, 0.0, self.duration_s))
         return HandTargetBatch(times.copy(), self.compute_positions(times), self._approaches[indices].copy())
+
+    def _compute_scalar_positions(self, times: list[float]) -> tuple[np.ndarray, list[int]] | None:
+        """:meth:`compute_positions` and the segment of each time on floats, or None if an arc is involved.
+
+        Same clamping as ``np.clip`` (which keeps −0.0, like the comparisons here) and the same
+        segment search (bisect_right on the end times equals ``searchsorted(side="right")``).
+        """
+        if not times:
+            return None
+        duration = self.duration_s
+        rows, segment_list = [], []
+        for time_s in times:
+            clamped = 0.0 if time_s < 0.0 else (duration if time_s > duration else time_s)
+            k = self._segment_of(clamped)
+            form = self._scalar_segments[k]
+            if form is None:
+                return None
+            rows.append(_scalar_position(form, clamped - self._start_times_list[k]))
+            segment_list.append(k)
+        return np.array(rows), segment_list
 
     def _segment_of(self, time_s: float) -> int:
         """:meth:`_segment_indices` of one time (bisect on floats: numpy costs more per call here)."""
@@ -417,8 +479,12 @@ class HandTrajectory:
             raise ValueError("times_s must be finite")
         clamped = min(max(time_s, 0.0), self.duration_s)
         k = self._segment_of(clamped)
-        position = self._resolved[k].compute_positions(np.array([clamped - self._start_times_list[k]]))[0]
-        return HandTarget(position, self._approaches[k].copy())
+        form = self._scalar_segments[k]
+        if form is None:
+            position = self._resolved[k].compute_positions(np.array([clamped - self._start_times_list[k]]))[0]
+        else:
+            position = np.array(_scalar_position(form, clamped - self._start_times_list[k]))
+        return HandTarget(position, np.array(self._approach_lists[k]))
 
     def compute_task_velocities(self, times_s: np.ndarray | Sequence[float], task_kind: TaskKind) -> np.ndarray:
         """Task velocity ṙ_d at B times in the rows of the task Jacobian, (B, m).
@@ -436,10 +502,17 @@ class HandTrajectory:
         time_s = float(time_s)
         if not math.isfinite(time_s):
             raise ValueError("times_s must be finite")
-        rows = 2 if task_kind is TaskKind.PLANAR_POSITION else 5
-        velocity = np.zeros(rows)
+        planar = task_kind is TaskKind.PLANAR_POSITION
         if 0.0 <= time_s < self.duration_s:
             k = self._segment_of(time_s)
+            form = self._scalar_segments[k]
+            if form is not None:
+                # Lines and dwells have a constant velocity (computed as their numpy method does).
+                vx, vy, vz = form[-1]
+                return np.array([vx, vy]) if planar else np.array([vx, vy, vz, 0.0, 0.0])
+        rows = 2 if planar else 5
+        velocity = np.zeros(rows)
+        if 0.0 <= time_s < self.duration_s:
             linear = self._resolved[k].compute_velocities(np.array([time_s - self._start_times_list[k]]))[0]
             velocity[: min(rows, 3)] = linear[: min(rows, 3)]
         return velocity
