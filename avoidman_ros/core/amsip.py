@@ -33,7 +33,7 @@ from avoidman_ros.core.potential import (
     ObstaclePotential,
 )
 from avoidman_ros.core.robot import Robot, TaskKind
-from avoidman_ros.core.segment_kernels import _pair_distance
+from avoidman_ros.core.segment_kernels import compute_capsule_clearances
 
 
 @dataclass(frozen=True)
@@ -288,29 +288,16 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
         suspicion_ratio, ranks, volumes, manipulability, fallback,
     )
     batch, link_count, obstacle_count = clearance.shape
-    joints = origins.shape[1]
+    compute_capsule_clearances(origins, hand_position, links, kinds, rows, radius_m, cutoff_m, clearance, fraction,
+                               gradient)
     pair_count = link_count * obstacle_count
     energies = np.empty(pair_count)
     depths = np.empty(pair_count)
-    scratch = np.empty(25)  # work space of the box and cylinder kernels
     for b in range(batch):
         lowest = np.inf
         for l in range(link_count):
-            link = links[l]
-            sx, sy, sz = origins[b, link - 1, 0], origins[b, link - 1, 1], origins[b, link - 1, 2]
-            if link < joints:
-                ex, ey, ez = origins[b, link, 0], origins[b, link, 1], origins[b, link, 2]
-            else:
-                ex, ey, ez = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
-            dx, dy, dz = ex - sx, ey - sy, ez - sz
             for k in range(obstacle_count):
-                sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, cutoff_m)
-                rho = sd - radius_m
-                clearance[b, l, k] = rho
-                fraction[b, l, k] = t
-                gradient[b, l, k, 0] = gx
-                gradient[b, l, k, 1] = gy
-                gradient[b, l, k, 2] = gz
+                rho = clearance[b, l, k]
                 # FIRAS u(ρ), linear below the floor, 0 beyond ρ₀ (np.where picks, NaN → 0).
                 pair = l * obstacle_count + k
                 if rho <= influence_m:
@@ -324,9 +311,8 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
                 else:
                     energies[pair] = 0.0
                 depths[pair] = -rho if -rho > 0.0 or math.isnan(rho) else 0.0
-                if rho < lowest or math.isnan(rho):
-                    if not math.isnan(lowest):
-                        lowest = rho
+                if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
+                    lowest = rho
         potential = 0.0 - (0.0 + pairwise_sum(energies, 0, pair_count))
         if use_barrier:
             potential = potential + barrier[b]

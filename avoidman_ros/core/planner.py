@@ -1846,17 +1846,18 @@ def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand
                 samples[s, j] = starts[e, j] + fractions[s] * (ends[e, j] - starts[e, j])
         _compute_chain(samples, constant, cosine, sine, hand, axes, origins, world_axes, hand_position, hand_rotation)
         lowest = np.inf
-        for s in range(sample_count):
-            for l in range(links.shape[0]):
-                link = links[l]
-                sx, sy, sz = origins[s, link - 1, 0], origins[s, link - 1, 1], origins[s, link - 1, 2]
-                if link < joints:
-                    ex, ey, ez = origins[s, link, 0], origins[s, link, 1], origins[s, link, 2]
-                else:
-                    ex, ey, ez = hand_position[s, 0], hand_position[s, 1], hand_position[s, 2]
-                dx, dy, dz = ex - sx, ey - sy, ez - sz
-                for k in range(kinds.shape[0]):
-                    sd = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, np.inf)[0]
+        for k in range(kinds.shape[0]):
+            kind = kinds[k]
+            row = rows[k]  # once per primitive: a view per pair costs a reference count update
+            for s in range(sample_count):
+                for l in range(links.shape[0]):
+                    link = links[l]
+                    sx, sy, sz = origins[s, link - 1, 0], origins[s, link - 1, 1], origins[s, link - 1, 2]
+                    if link < joints:
+                        ex, ey, ez = origins[s, link, 0], origins[s, link, 1], origins[s, link, 2]
+                    else:
+                        ex, ey, ez = hand_position[s, 0], hand_position[s, 1], hand_position[s, 2]
+                    sd = _pair_distance(sx, sy, sz, ex - sx, ey - sy, ez - sz, kind, row, scratch)[0]
                     rho = sd - radius_m
                     if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
                         lowest = rho

@@ -398,19 +398,24 @@ def _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, hx, hy, hz):
 
 
 @kernel
-def _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch, cutoff_m):
-    """Closest approach of one segment to one packed primitive: ``(sd, t, gx, gy, gz)``.
+def _beyond_cutoff(sx, sy, sz, dx, dy, dz, kind, row, cutoff_m):
+    """Whether a (segment, box or cylinder) pair is provably farther than a finite ``cutoff_m``.
 
-    The pair (segment, box or cylinder) whose slab bound exceeds ``cutoff_m`` (finite) is not
-    resolved: (+inf, 0, 0, 0, 0) (see :func:`compute_segment_distances`).
+    The slab bound of :func:`compute_segment_distances`; False for the other types and for an
+    infinite cutoff. Small, so it inlines: the pruned pairs never call the large kernels.
     """
-    if cutoff_m < np.inf and (kind == BOX or kind == CYLINDER):
-        if kind == BOX:
-            bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[13], row[14])
-        else:
-            bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[12], row[13])
-        if bound > cutoff_m:
-            return np.inf, 0.0, 0.0, 0.0, 0.0
+    if not (cutoff_m < np.inf) or not (kind == BOX or kind == CYLINDER):
+        return False
+    if kind == BOX:
+        bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[13], row[14])
+    else:
+        bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[12], row[13])
+    return bound > cutoff_m
+
+
+@kernel
+def _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch):
+    """Closest approach of one segment to one packed primitive: ``(sd, t, gx, gy, gz)``."""
     if kind == BOX:
         return _box(sx, sy, sz, dx, dy, dz, row, scratch)
     if kind == SPHERE:
@@ -448,19 +453,14 @@ def compute_segment_distances(starts, directions, kinds, rows, signed_distance, 
         for n in range(starts.shape[0]):
             sx, sy, sz = starts[n, 0], starts[n, 1], starts[n, 2]
             dx, dy, dz = directions[n, 0], directions[n, 1], directions[n, 2]
-            if cutoff_m < np.inf and (kind == BOX or kind == CYLINDER):
-                if kind == BOX:
-                    bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[13], row[14])
-                else:
-                    bound = _slab_lower_bound(sx, sy, sz, dx, dy, dz, row, row[12], row[12], row[13])
-                if bound > cutoff_m:
-                    signed_distance[n, k] = np.inf
-                    fraction[n, k] = 0.0
-                    for i in range(3):
-                        point[n, k, i] = starts[n, i]
-                        gradient[n, k, i] = 0.0
-                    continue
-            sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch, np.inf)
+            if _beyond_cutoff(sx, sy, sz, dx, dy, dz, kind, row, cutoff_m):
+                signed_distance[n, k] = np.inf
+                fraction[n, k] = 0.0
+                for i in range(3):
+                    point[n, k, i] = starts[n, i]
+                    gradient[n, k, i] = 0.0
+                continue
+            sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch)
             signed_distance[n, k] = sd
             fraction[n, k] = t
             point[n, k, 0] = sx + t * dx
@@ -495,17 +495,26 @@ def compute_capsule_clearances(origins, hand_position, link_indices, kinds, rows
     """
     scratch = np.empty(25)  # work space of the box and cylinder kernels (no allocation per pair)
     joints = origins.shape[1]
-    for b in range(clearance.shape[0]):
-        for l in range(link_indices.shape[0]):
-            link = link_indices[l]
-            sx, sy, sz = origins[b, link - 1, 0], origins[b, link - 1, 1], origins[b, link - 1, 2]
-            if link < joints:
-                ex, ey, ez = origins[b, link, 0], origins[b, link, 1], origins[b, link, 2]
-            else:
-                ex, ey, ez = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
-            dx, dy, dz = ex - sx, ey - sy, ez - sz
-            for k in range(kinds.shape[0]):
-                sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kinds[k], rows[k], scratch, cutoff_m)
+    # Primitive outermost, its row taken once: a view per pair (``rows[k]`` in the inner loop)
+    # costs a reference count update each, about as much as the pruned pairs themselves.
+    for k in range(kinds.shape[0]):
+        kind = kinds[k]
+        row = rows[k]
+        for b in range(clearance.shape[0]):
+            for l in range(link_indices.shape[0]):
+                link = link_indices[l]
+                sx, sy, sz = origins[b, link - 1, 0], origins[b, link - 1, 1], origins[b, link - 1, 2]
+                if link < joints:
+                    ex, ey, ez = origins[b, link, 0], origins[b, link, 1], origins[b, link, 2]
+                else:
+                    ex, ey, ez = hand_position[b, 0], hand_position[b, 1], hand_position[b, 2]
+                dx, dy, dz = ex - sx, ey - sy, ez - sz
+                if _beyond_cutoff(sx, sy, sz, dx, dy, dz, kind, row, cutoff_m):
+                    clearance[b, l, k] = np.inf - radius_m
+                    fraction[b, l, k] = 0.0
+                    gradient[b, l, k, 0] = gradient[b, l, k, 1] = gradient[b, l, k, 2] = 0.0
+                    continue
+                sd, t, gx, gy, gz = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch)
                 clearance[b, l, k] = sd - radius_m
                 fraction[b, l, k] = t
                 gradient[b, l, k, 0] = gx
