@@ -536,3 +536,31 @@ def test_factory(planar4):
         make_controller("path_planning", planar4)
     with pytest.raises(ValueError, match="redundancy_gain"):
         make_controller("local", planar4, ControllerParameters(redundancy_gain=(1.0, 1.0)))
+
+
+def test_control_stage_history_is_the_last_samples_most_recent_first():
+    # The stage keeps q in a fixed buffer; the controller sees what a list of the past samples,
+    # most recent first and cut at HISTORY_LENGTH, stacks to.
+    from avoidman_ros.core.episode import HISTORY_LENGTH, build_stages
+    from avoidman_ros.core.scenario import load_scenario
+
+    scenario = load_scenario("planar_af")
+    stages = build_stages(scenario, "predictive1", seed=0)
+    control, robot = stages.control, stages.robot
+    rng = np.random.default_rng(9)
+    past: list[np.ndarray] = []
+    for k in range(HISTORY_LENGTH + 10):
+        q = np.array(scenario.initial_q_rad) + rng.normal(0.0, 0.01, robot.nq)
+        controller_input = control.build_input(0.03 * k, q, None, ())
+        expected = np.array(past) if past else np.zeros((0, robot.nq))
+        assert controller_input.q_history.shape == expected.shape
+        assert controller_input.q_history.tobytes() == expected.tobytes()
+        control.compute_input(controller_input)
+        past.insert(0, q.copy())
+        del past[HISTORY_LENGTH:]
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(control.history, past)) and len(control.history) == HISTORY_LENGTH
+    # build_input gives a copy: the next step does not change what an earlier input holds.
+    held = control.build_input(9.0, q, None, ())
+    snapshot = held.q_history.copy()
+    control.compute(9.0, q + 1.0, None, ())
+    assert held.q_history.tobytes() == snapshot.tobytes()

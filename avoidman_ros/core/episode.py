@@ -277,7 +277,6 @@ class ControlStage:
     Attributes:
         path: Offline path (path_planning mode, computed before the start) or None.
         controller: The redundancy controller.
-        history: Past joint samples q(t−h), q(t−2h), ..., most recent first.
     """
 
     def __init__(self, scenario: Scenario, robot: Robot, mode: str, parameters: ControllerParameters) -> None:
@@ -285,7 +284,22 @@ class ControlStage:
         self._robot = robot
         self.path: PlannedPath | None = compute_offline_path(scenario, robot) if mode == "path_planning" else None
         self.controller: RedundancyController = make_controller(mode, robot, parameters, path=self.path)
-        self.history: list[np.ndarray] = []
+        # Past joint samples, most recent first, in a fixed (HISTORY_LENGTH, n) buffer: shifting
+        # it by one row is a single copy, where re-stacking a list of rows every step was 64.
+        self._history = np.empty((HISTORY_LENGTH, robot.nq))
+        self._history_count = 0
+
+    @property
+    def history(self) -> list[np.ndarray]:
+        """Past joint samples q(t−h), q(t−2h), ..., most recent first (copies)."""
+        return list(self._history[: self._history_count].copy())
+
+    def build_input(self, time_s: float, q: np.ndarray, plan: PlannerOutput | None, seen_obstacles: tuple) -> ControllerInput:
+        """The controller's input at t: the primary task r_d(t), ṙ_d(t) (000 eq.1), the history, the plan."""
+        target = encoding.round_trip_target(self._scenario.trajectory.compute_target(time_s))
+        velocity = self._scenario.trajectory.compute_task_velocity(time_s, self._robot.task_kind)
+        history = self._history[: self._history_count].copy()
+        return ControllerInput(time_s, q, history, target, velocity, plan, seen_obstacles)
 
     def compute(
         self, time_s: float, q: np.ndarray, plan: PlannerOutput | None, seen_obstacles: tuple, controller: RedundancyController | None = None
@@ -296,12 +310,16 @@ class ControlStage:
         fallback while the planner is lost); the history is kept either way, so the mode's
         controller resumes with it.
         """
-        target = encoding.round_trip_target(self._scenario.trajectory.compute_target(time_s))
-        velocity = self._scenario.trajectory.compute_task_velocity(time_s, self._robot.task_kind)
-        history = np.array(self.history) if self.history else np.zeros((0, self._robot.nq))
-        output = (controller or self.controller).compute_command(ControllerInput(time_s, q, history, target, velocity, plan, seen_obstacles))
-        self.history.insert(0, np.array(q, dtype=float))
-        del self.history[HISTORY_LENGTH:]
+        return self.compute_input(self.build_input(time_s, q, plan, seen_obstacles), controller)
+
+    def compute_input(self, controller_input: ControllerInput, controller: RedundancyController | None = None) -> ControllerOutput:
+        """q̇ for an input of :meth:`build_input`, then ``controller_input.q`` joins the history."""
+        output = (controller or self.controller).compute_command(controller_input)
+        count = self._history_count
+        kept = min(count, HISTORY_LENGTH - 1)
+        self._history[1 : kept + 1] = self._history[:kept]  # overlapping rows: numpy copies safely
+        self._history[0] = controller_input.q
+        self._history_count = kept + 1
         return output
 
 
@@ -359,6 +377,52 @@ class SimulationStage:
         return step, sample
 
 
+@dataclass
+class EpisodeStages:
+    """The four stages of an episode over one robot (what :func:`build_stages` makes).
+
+    Attributes:
+        robot: The manipulator, shared by the stages.
+        parameters: The mode's controller parameters.
+        measuring: Step 1, the camera.
+        planning: Step 2, the on-line planner.
+        control: Step 3, the controller.
+        simulation: Steps 4–5, the simulator and the truth monitor.
+    """
+
+    robot: Robot
+    parameters: ControllerParameters
+    measuring: MeasurementStage
+    planning: PlanningStage
+    control: ControlStage
+    simulation: SimulationStage
+
+
+def build_stages(scenario: Scenario, mode: str, seed: int = 0) -> EpisodeStages:
+    """The robot, parameters and four stages of an episode of ``scenario`` in ``mode``.
+
+    Args:
+        scenario: The scenario.
+        mode: One of :data:`~avoidman_ros.core.controllers.CONTROLLER_MODES`.
+        seed: Seeds the planner's GA and the camera noise.
+
+    Raises:
+        ValueError: Unknown mode.
+    """
+    if mode not in CONTROLLER_MODES:
+        raise ValueError(f"unknown mode '{mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
+    robot = scenario.build_robot()
+    parameters = build_controller_parameters(scenario, mode)
+    return EpisodeStages(
+        robot=robot,
+        parameters=parameters,
+        measuring=MeasurementStage(scenario, robot, parameters, seed),
+        planning=PlanningStage(scenario, robot, mode, seed),
+        control=ControlStage(scenario, robot, mode, parameters),
+        simulation=SimulationStage(scenario, robot),
+    )
+
+
 #: Steps of the episode :func:`warm_up_kernels` runs.
 WARM_UP_STEPS = 3
 
@@ -396,15 +460,9 @@ def run_episode(
         progress: Called as ``progress(step, total)`` after each step.
         stop_on_collision: End the episode at the first collision (``completed`` is then False).
     """
-    if mode not in CONTROLLER_MODES:
-        raise ValueError(f"unknown mode '{mode}'; expected one of {', '.join(CONTROLLER_MODES)}")
     started = time.perf_counter()
-    robot = scenario.build_robot()
-    parameters = build_controller_parameters(scenario, mode)
-    measuring = MeasurementStage(scenario, robot, parameters, seed)
-    planning = PlanningStage(scenario, robot, mode, seed)
-    control = ControlStage(scenario, robot, mode, parameters)
-    simulation = SimulationStage(scenario, robot)
+    stages = build_stages(scenario, mode, seed)
+    measuring, planning, control, simulation = stages.measuring, stages.planning, stages.control, stages.simulation
     metrics = EpisodeMetrics(scenario.name, mode, int(seed))
     trace = EpisodeTrace()
     completed = True
