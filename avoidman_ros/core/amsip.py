@@ -155,7 +155,7 @@ class AmsipEvaluator:
         fallback = np.empty(batch, dtype=np.bool_)
         # scalars: potential, min clearance, depth, amsi, amsip; contact as a float flag
         scalars = np.empty((6, batch))
-        _evaluate(
+        fallback_count = _evaluate(
             point_jacobians, task_jacobians, robot.workspace_dimension, self._nominal, avoidance._BALL_VOLUMES,
             float(avoidance.DEFAULT_RANK_TOLERANCE), avoidance._QR_SUSPICION_RATIO,
             state.joint_origins_m, state.hand_position_m, links, obstacle_set._packed_kinds,
@@ -168,7 +168,7 @@ class AmsipEvaluator:
         potential, min_clearance, depth, amsi, amsip = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
         contact = scalars[5] != 0.0
         recompose = not self._amsi_compiled
-        if fallback.any():
+        if fallback_count:
             rows = np.flatnonzero(fallback)
             ranks[rows], volumes[rows], manipulability[rows] = avoidance._reference_avoidance_volumes(
                 intermediate_tip_jacobians(point_jacobians[rows], robot.workspace_dimension),
@@ -282,6 +282,9 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
 
     ``scalars`` rows: U, min clearance, depth, E, S, contact (1.0/0.0). E and S of rows with
     ``fallback`` set are placeholders (the caller redoes them).
+
+    Returns:
+        The number of rows with ``fallback`` set.
     """
     avoidance._compute_volumes(
         point_jacobians[:, 1:-1, :workspace_dimension, :], task_jacobians, nominal, ball_volumes, rank_tolerance,
@@ -334,3 +337,7 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
         scalars[3, b] = amsi
         scalars[4, b] = amsip
         scalars[5, b] = 1.0 if contact else 0.0
+    fallback_count = 0
+    for b in range(batch):
+        fallback_count += fallback[b]
+    return fallback_count

@@ -27,6 +27,7 @@ from __future__ import annotations
 import abc
 import ctypes
 import dataclasses
+import functools
 import itertools
 import math
 from collections.abc import Callable, Sequence
@@ -85,6 +86,19 @@ class Peak:
     fitness: float
     configuration: np.ndarray | None
     amsip: float
+
+
+def _make_peak(parameters: np.ndarray, branch: int, fitness: float, configuration: np.ndarray | None,
+               amsip: float) -> Peak:
+    """``Peak(...)`` without the frozen dataclass's ``object.__setattr__`` per field.
+
+    The GA makes peak_count peaks per population every period (12 on planar_af); the generated
+    ``__init__`` costs ~0.85 µs each. The instance is the same: the fields in its ``__dict__``.
+    """
+    peak = object.__new__(Peak)
+    peak.__dict__.update(parameters=parameters, branch=branch, fitness=fitness, configuration=configuration,
+                         amsip=amsip)
+    return peak
 
 
 @dataclass(frozen=True, eq=False)
@@ -388,6 +402,26 @@ def _sort_by_keys(first: np.ndarray, second: np.ndarray, fitness: np.ndarray) ->
 
 
 @kernel
+def _select_marked(indices: np.ndarray, marked: np.ndarray) -> np.ndarray:
+    """The entries ``i`` of ``indices`` with ``marked[i]``, in their order (int64).
+
+    The mask compaction of the clearing (winners in fitness order) and of the generation step
+    (feasible winners), shared.
+    """
+    count = 0
+    for index in indices:
+        if marked[index]:
+            count += 1
+    selected = np.empty(count, dtype=np.int64)
+    position = 0
+    for index in indices:
+        if marked[index]:
+            selected[position] = index
+            position += 1
+    return selected
+
+
+@kernel
 def _clear_niches(
     parameters: np.ndarray,
     branches: np.ndarray,
@@ -407,12 +441,10 @@ def _clear_niches(
     order = _sort_by_keys(feasible, np.zeros(count, dtype=np.bool_), fitness)
     cleared = np.zeros(count, dtype=np.bool_)
     is_winner = np.zeros(count, dtype=np.bool_)
-    winner_count = 0
     for index in order:
         if cleared[index]:
             continue
         is_winner[index] = True
-        winner_count += 1
         for other in range(count):
             if cleared[other]:
                 continue  # clearing twice changes nothing: skip the distance
@@ -423,12 +455,7 @@ def _clear_niches(
                 inside = np.inf <= niche_radius
             if inside:
                 cleared[other] = True
-    winners = np.empty(winner_count, dtype=np.int64)
-    position = 0
-    for index in order:
-        if is_winner[index]:
-            winners[position] = index
-            position += 1
+    winners = _select_marked(order, is_winner)
     # Rank order (feasible, winner, fitness; stable): within each feasibility block of ``order``
     # the winners come first, then the cleared, each in ``order``'s order — a stable partition.
     ranks = np.empty(count, dtype=np.int64)
@@ -605,16 +632,8 @@ def _advance_population(
         if np.isnan(cleaned[index]):
             cleaned[index] = -np.inf
     winners, ranks = _clear_niches(parameters, branches, cleaned, feasible, bounds[2], periodic, niche_radius)
-    feasible_count = 0
-    for index in winners:
-        feasible_count += feasible[index]
-    feasible_winners = np.empty(feasible_count, dtype=np.int64)
-    position = 0
-    for index in winners:
-        if feasible[index]:
-            feasible_winners[position] = index
-            position += 1
-    elites = feasible_winners[: min(elite_count, feasible_count)]
+    feasible_winners = _select_marked(winners, feasible)
+    elites = feasible_winners[: min(elite_count, feasible_winners.shape[0])]
 
     size, d = parameters.shape
     elite_count = elites.shape[0]
@@ -648,12 +667,15 @@ def _advance_population(
     new_parameters = np.empty((size, d))
     new_branches = np.empty(size, dtype=np.int64)
     keep_priority = np.zeros(size)
+    # Element copies: a row assignment builds two reference-counted views per row.
     for row in range(elite_count):
-        new_parameters[row] = parameters[elites[row]]
+        for k in range(d):
+            new_parameters[row, k] = parameters[elites[row], k]
         new_branches[row] = branches[elites[row]]
         keep_priority[row] = float(elite_count - row)
     for child in range(offspring_count):
-        new_parameters[elite_count + child] = children[child]
+        for k in range(d):
+            new_parameters[elite_count + child, k] = children[child, k]
         new_branches[elite_count + child] = child_branches[child]
     first_immigrant = elite_count + offspring_count
     for row in range(immigrant_count):
@@ -662,6 +684,15 @@ def _advance_population(
     for row in range(immigrant_count):
         new_branches[first_immigrant + row] = _next_bounded(core, head, 0, branch_count)
     return winners, feasible_winners, new_parameters, new_branches, keep_priority
+
+
+@kernel
+def _any_outside(values: np.ndarray, count: int) -> bool:
+    """Whether some of the int ``values`` is outside 0..count−1."""
+    for value in values:
+        if value < 0 or value >= count:
+            return True
+    return False
 
 
 @kernel
@@ -1075,12 +1106,12 @@ class OneStepGeneticAlgorithm:
         chosen_fitness = fitness[chosen].tolist()
         chosen_amsip = chosen_fitness if amsip is None else np.asarray(amsip, dtype=float)[chosen].tolist()
         peaks = [
-            Peak(
-                parameters=chosen_parameters[k],
-                branch=branch,
-                fitness=chosen_fitness[k],
-                configuration=None if chosen_configurations is None else chosen_configurations[k],
-                amsip=chosen_amsip[k],
+            _make_peak(
+                chosen_parameters[k],
+                branch,
+                chosen_fitness[k],
+                None if chosen_configurations is None else chosen_configurations[k],
+                chosen_amsip[k],
             )
             for k, branch in enumerate(branches[chosen].tolist())
         ]
@@ -1124,7 +1155,7 @@ class OneStepGeneticAlgorithm:
             raise ValueError(f"cannot inject {count} individuals into a population of {self.population_size}")
         branches = np.asarray(branches, dtype=np.int64)
         branches = np.ascontiguousarray(branches if branches.shape == (count,) else np.broadcast_to(branches, (count,)))
-        if count and (branches.min() < 0 or branches.max() >= self.branch_count):
+        if _any_outside(branches, self.branch_count):  # one compiled pass, not min() and max()
             raise ValueError(f"branches must be in 0..{self.branch_count - 1}")
         # Lowest priority first; among equals, the last slots first (see _inject_rows).
         self.parameters, self.branches, slots = _inject_rows(
@@ -1780,7 +1811,7 @@ def compute_transition_clearances(
         raise ValueError(f"sample_count must be >= 0, got {sample_count}")
     if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
         return result
-    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
+    fractions = _sample_fractions(sample_count)
     potential = evaluator.obstacle_potential
     kinematics = robot.kinematics
     obstacle_set = potential.obstacle_set
@@ -1793,6 +1824,14 @@ def compute_transition_clearances(
         obstacle_set._packed_rows, potential.link_radius_m, result,
     )
     return result
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_fractions(sample_count: int) -> np.ndarray:
+    """Interior sample fractions k / (M + 1), k = 1..M (read-only, shared)."""
+    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
+    fractions.setflags(write=False)
+    return fractions
 
 
 def compute_transition_clearances_reference(
