@@ -72,3 +72,36 @@ def test_invalid_world_inputs():
         World(("table",))
     with pytest.raises(ValueError, match=r"obstacles\[0\]"):
         World((), (ball,))
+
+
+def test_identified_obstacles_equal_the_per_obstacle_poses():
+    # The world keeps its ids and which obstacles never move; the pairs must be those of each
+    # obstacle's compute_primitive, static ones as the very objects given.
+    from avoidman_ros.core.geometry import Box, Sphere
+
+    table = Box(np.array([0.5, 0.0, 0.0]), np.array([0.2, 0.3, 0.1]))
+    post = Sphere(np.array([0.0, 0.4, 0.2]), 0.05)
+    late = Sphere(np.array([0.3, -0.4, 0.2]), 0.05)
+    moving = Sphere(np.array([0.0, 0.0, 1.0]), 0.1)
+    world = World(
+        working_object=(table,),
+        obstacles=(
+            TimedObstacle(post),
+            TimedObstacle(late, appear_time_s=2.0),
+            TimedObstacle(moving, appear_time_s=1.0, velocity_m_s=np.array([0.1, 0.0, -0.2])),
+        ),
+    )
+    for time_s in (-1.0, 0.0, 1.0, 1.5, 2.0, 7.25, 1e9):
+        expected = [("object:0", table)]
+        for k, obstacle in enumerate(world.obstacles):
+            primitive = obstacle.compute_primitive(time_s)
+            if primitive is not None:
+                expected.append((f"obstacle:{k}", primitive))
+        pairs = world.compute_identified_obstacles(time_s)
+        assert [identifier for identifier, _ in pairs] == [identifier for identifier, _ in expected]
+        for (_, got), (_, want) in zip(pairs, expected):
+            if want is post or want is late or want is table:
+                assert got is want
+            else:
+                np.testing.assert_array_equal(got.center_m, want.center_m)
+    assert World().compute_identified_obstacles(3.0) == ()

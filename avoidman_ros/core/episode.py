@@ -363,7 +363,9 @@ class SimulationStage:
             collisions, min_clearance = self.simulator.compute_contacts(step.q, step.time_s)
             self.simulator.collision_events.extend(collisions)
         else:
-            collisions, min_clearance = self.simulator.record_contacts(clearances.clearance_m[0], step.time_s)
+            collisions, min_clearance = self.simulator.record_contacts(
+                clearances.clearance_m[0], step.time_s, sample.link_clearances_m.copy()
+            )
         step = StepResult(
             time_s=step.time_s,
             q=step.q,

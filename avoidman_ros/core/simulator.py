@@ -249,7 +249,7 @@ class KinematicSimulator:
         velocity = [0.0 if (a and v > 0.0) or (b and v < 0.0) else v for v, a, b in zip(velocity, above, below)]
         return self._finish_step(
             np.array(q), np.array(velocity), np.array(applied), np.array(speed_limited), np.array(joint_limited),
-            check_contacts,
+            sum(speed_limited), sum(joint_limited), check_contacts,
         )
 
     def _step_arrays(self, command: np.ndarray) -> StepResult:
@@ -263,19 +263,22 @@ class KinematicSimulator:
         joint_limited = above | below
         q = np.clip(q, self._lower, self._upper)
         velocity = np.where((above & (velocity > 0.0)) | (below & (velocity < 0.0)), 0.0, velocity)
-        return self._finish_step(q, velocity, applied, speed_limited, joint_limited, True)
+        return self._finish_step(
+            q, velocity, applied, speed_limited, joint_limited,
+            int(np.count_nonzero(speed_limited)), int(np.count_nonzero(joint_limited)), True,
+        )
 
     def _finish_step(
         self, q: np.ndarray, velocity: np.ndarray, applied: np.ndarray, speed_limited: np.ndarray,
-        joint_limited: np.ndarray, check_contacts: bool,
+        joint_limited: np.ndarray, speed_limit_count: int, joint_limit_count: int, check_contacts: bool,
     ) -> StepResult:
         self.step_count += 1
         # From the integer step count in whole nanoseconds, as every node computes sim time, so
         # no process accumulates its own rounding.
         self.time_s = self.start_time_s + step_time_s(self.step_count, self.step_s)
         self.q, self.velocity = q, velocity
-        self.speed_limit_hits += int(np.count_nonzero(speed_limited))
-        self.joint_limit_hits += int(np.count_nonzero(joint_limited))
+        self.speed_limit_hits += speed_limit_count
+        self.joint_limit_hits += joint_limit_count
         collisions, min_clearance = (), None
         if check_contacts:
             collisions, min_clearance = self.compute_contacts(q, self.time_s)
@@ -317,7 +320,9 @@ class KinematicSimulator:
             cached = self._obstacle_set = ObstacleSet(obstacles)
         return cached
 
-    def record_contacts(self, clearance_m: np.ndarray, time_s: float) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
+    def record_contacts(
+        self, clearance_m: np.ndarray, time_s: float, min_clearance_m: np.ndarray | None = None
+    ) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
         """Record the collisions of a step made with ``check_contacts=False``.
 
         Args:
@@ -325,21 +330,28 @@ class KinematicSimulator:
                 primitives ``world.compute_obstacles(time_s)`` (columns), with this simulator's
                 link radius, (n−1, K) m: what :meth:`compute_contacts` computes.
             time_s: The step's new time, s.
+            min_clearance_m: ``clearance_m.min(axis=1)`` if the caller has it (n−1,) m (kept).
 
         Returns:
             ``(events, min_clearance (n−1,) m)`` as :meth:`compute_contacts`; the events are
             appended to :attr:`collision_events`.
         """
-        events, min_clearance = self.compute_contacts_from_clearances(clearance_m, time_s)
+        events, min_clearance = self.compute_contacts_from_clearances(clearance_m, time_s, min_clearance_m)
         self.collision_events.extend(events)
         return events, min_clearance
 
     def compute_contacts_from_clearances(
-        self, clearance: np.ndarray, time_s: float
+        self, clearance: np.ndarray, time_s: float, min_clearance_m: np.ndarray | None = None
     ) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
-        """The events and per-link minimum of :meth:`compute_contacts` from its clearances (n−1, K)."""
+        """The events and per-link minimum of :meth:`compute_contacts` from its clearances (n−1, K).
+
+        ``min_clearance_m``, if given, is ``clearance.min(axis=1)``, returned as that minimum.
+        """
         if clearance.shape[-1] == 0:
             return (), np.full(len(self._links), np.inf)
+        minimum = clearance.min(axis=1) if min_clearance_m is None else min_clearance_m
+        if all(value > 0.0 for value in minimum.tolist()):  # no contact (a NaN takes the full path)
+            return (), minimum
         ids = None
         if hasattr(self.world, "compute_obstacle_ids"):
             ids = tuple(self.world.compute_obstacle_ids(time_s))
@@ -353,7 +365,7 @@ class KinematicSimulator:
             )
             for row, column in zip(*np.nonzero(clearance <= 0.0))
         )
-        return events, clearance.min(axis=1)
+        return events, minimum
 
     def _integrate_floats(
         self, q: list[float], velocity: list[float], command: list[float]

@@ -14,6 +14,7 @@ obstacle across frames while it moves.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -127,6 +128,13 @@ class World:
                 raise ValueError(f"obstacles[{index}] must be a TimedObstacle, got {type(obstacle).__name__}")
         object.__setattr__(self, "working_object", working)
         object.__setattr__(self, "obstacles", obstacles)
+        # Per-call constants of compute_identified_obstacles (it runs several times a step):
+        # the id strings, the working object's pairs, and which obstacles never move (their
+        # primitive at any time after appearing is the given object: translate_primitive of a
+        # zero offset returns it).
+        object.__setattr__(self, "_object_pairs", tuple((f"object:{k}", p) for k, p in enumerate(working)))
+        object.__setattr__(self, "_obstacle_ids", tuple(f"obstacle:{k}" for k in range(len(obstacles))))
+        object.__setattr__(self, "_static_flags", tuple(o.is_static for o in obstacles))
 
     @property
     def all_ids(self) -> tuple[str, ...]:
@@ -142,11 +150,19 @@ class World:
 
     def compute_identified_obstacles(self, time_s: float) -> tuple[tuple[str, Primitive], ...]:
         """(id, primitive) pairs present at t: working object first, then the obstacles."""
-        pairs = [(f"object:{k}", primitive) for k, primitive in enumerate(self.working_object)]
-        for k, obstacle in enumerate(self.obstacles):
+        if not self.obstacles:
+            return self._object_pairs
+        pairs = list(self._object_pairs)
+        time_s = float(time_s)
+        finite = math.isfinite(time_s)  # 0 · ±inf is NaN: that offset does move the primitive
+        for identifier, obstacle, static in zip(self._obstacle_ids, self.obstacles, self._static_flags):
+            if static and finite:
+                if time_s >= obstacle.appear_time_s:  # TimedObstacle.is_present
+                    pairs.append((identifier, obstacle.primitive))
+                continue
             primitive = obstacle.compute_primitive(time_s)
             if primitive is not None:
-                pairs.append((f"obstacle:{k}", primitive))
+                pairs.append((identifier, primitive))
         return tuple(pairs)
 
     def compute_obstacles(self, time_s: float) -> tuple[Primitive, ...]:
