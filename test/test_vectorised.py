@@ -314,3 +314,20 @@ def test_compiled_transition_clearances_equal_the_reference_bitwise(robot, sampl
     reference = compute_transition_clearances_reference(robot, evaluator, starts, ends, samples, chunk_size=50)
     np.testing.assert_array_equal(compiled, reference)
     assert np.any(compiled <= 0.0)  # contacts among the edges
+
+
+@pytest.mark.parametrize("threshold", [-0.05, 0.0, 0.03])
+def test_pruned_transition_clearances_give_the_same_edge_test(robot, threshold):
+    from avoidman_ros.core.planner import compute_transition_clearances
+
+    evaluator = AmsipEvaluator(
+        robot, ObstaclePotential(_scene(robot), FirasPotential(1e-3, 0.2), robot.link_radius_m, range(1, robot.nq))
+    )
+    starts = _configurations(robot, count=40, seed=8)
+    ends = starts[::-1] * 0.5 + 0.2
+    exact = compute_transition_clearances(robot, evaluator, starts, ends, 5)
+    pruned = compute_transition_clearances(robot, evaluator, starts, ends, 5, exact_below_m=threshold)
+    np.testing.assert_array_equal(pruned > threshold, exact > threshold)
+    at_or_below = pruned <= threshold
+    np.testing.assert_array_equal(pruned[at_or_below], exact[at_or_below])
+    assert np.all(pruned >= exact)

@@ -56,7 +56,7 @@ from avoidman_ros.core.potential import (
     ObstaclePotential,
 )
 from avoidman_ros.core.robot import HandTarget, Robot, TaskKind
-from avoidman_ros.core.segment_kernels import _pair_distance
+from avoidman_ros.core.segment_kernels import _beyond_cutoff, _pair_distance
 
 #: Fitness function of the GA: (parameters (P, d), branches (P,)) -> (fitness (P,), feasible (P,))
 #: or (fitness, feasible, configurations (P, n), amsip (P,)) to attach payloads to the peaks.
@@ -1760,6 +1760,7 @@ def compute_transition_clearances(
     ends: np.ndarray,
     sample_count: int,
     chunk_size: int = 8192,
+    exact_below_m: float = math.inf,
 ) -> np.ndarray:
     """Smallest clearance along straight joint-space transitions, sampled at interior points.
 
@@ -1794,7 +1795,12 @@ def compute_transition_clearances(
         starts: ``(E, n)`` start configurations a, rad.
         ends: ``(E, n)`` end configurations b, rad.
         sample_count: M ≥ 0 interior samples per edge (0: no samples, +inf returned).
-        chunk_size: Largest FK batch, to bound the memory.
+        chunk_size: Unused (the compiled path needs no FK batch); kept for callers.
+        exact_below_m: Pairs (link, box or cylinder) provably clearer than this (slab bound,
+            :func:`~avoidman_ros.core.segment_kernels.compute_segment_distances`) are skipped:
+            an edge whose smallest clearance exceeds it may get a larger value or +inf, any
+            result at or below it is exact. ``result > t`` is thus the same for every
+            threshold t ≤ ``exact_below_m`` (the DP's edge test); +inf: all exact.
 
     Returns:
         ``(E,)`` smallest clearance in m of any checked link at any interior sample (negative =
@@ -1816,14 +1822,21 @@ def compute_transition_clearances(
     kinematics = robot.kinematics
     obstacle_set = potential.obstacle_set
     links = potential._checked_links(n)
+    # Bare-segment cutoff: bound > ρ_t + r + margin ⇒ ρ = sd − r > ρ_t despite rounding.
+    cutoff = exact_below_m + potential.link_radius_m + _PRUNE_MARGIN_M
     # One compiled call: samples, their FK and every (link, primitive) pair, edge by edge (the
     # chunks of :func:`compute_transition_clearances_reference` only bound its memory).
     _transition_clearances(
         np.ascontiguousarray(starts), np.ascontiguousarray(ends), fractions, kinematics._constant,
         kinematics._cosine, kinematics._sine, kinematics._hand, kinematics.axes, links, obstacle_set._packed_kinds,
-        obstacle_set._packed_rows, potential.link_radius_m, result,
+        obstacle_set._packed_rows, potential.link_radius_m, cutoff, result,
     )
     return result
+
+
+#: Slack of the transition pruning (m): far above the rounding of a clearance, far below any
+#: meaningful one.
+_PRUNE_MARGIN_M = 1e-9
 
 
 @functools.lru_cache(maxsize=16)
@@ -1863,13 +1876,14 @@ def compute_transition_clearances_reference(
 
 @kernel
 def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand, axes, links, kinds, rows,
-                           radius_m, result):
+                           radius_m, cutoff_m, result):
     """Smallest capsule clearance over the interior samples of every edge (compiled).
 
     Sample s of edge e is ``a + f_s (b − a)`` (the reference's operations); its FK is
     :func:`~avoidman_ros.core.kinematics._compute_chain`, its pairs
     :func:`~avoidman_ros.core.segment_kernels._pair_distance`; ``result[e]`` is the minimum
-    (NaN if any clearance is NaN, as ``np.min``).
+    (NaN if any clearance is NaN, as ``np.min``). Pairs beyond the bare-segment ``cutoff_m``
+    (:func:`~avoidman_ros.core.segment_kernels._beyond_cutoff`) count as +inf.
     """
     edge_count, joints = starts.shape
     sample_count = fractions.shape[0]
@@ -1896,7 +1910,10 @@ def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand
                         ex, ey, ez = origins[s, link, 0], origins[s, link, 1], origins[s, link, 2]
                     else:
                         ex, ey, ez = hand_position[s, 0], hand_position[s, 1], hand_position[s, 2]
-                    sd = _pair_distance(sx, sy, sz, ex - sx, ey - sy, ez - sz, kind, row, scratch)[0]
+                    dx, dy, dz = ex - sx, ey - sy, ez - sz
+                    if _beyond_cutoff(sx, sy, sz, dx, dy, dz, kind, row, cutoff_m):
+                        continue
+                    sd = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch)[0]
                     rho = sd - radius_m
                     if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
                         lowest = rho
@@ -2005,15 +2022,18 @@ class RedundancyPlanner(abc.ABC):
 
         def check(levels: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
             if not callable(evaluators):
+                # Only ``> threshold`` matters: pairs provably beyond it are skipped.
                 clearances = compute_transition_clearances(
-                    self.robot, evaluators, starts, ends, self.transition_samples
+                    self.robot, evaluators, starts, ends, self.transition_samples,
+                    exact_below_m=self.transition_clearance_m,
                 )
                 return clearances > self.transition_clearance_m
             passable = np.zeros(levels.size, dtype=bool)
             for level in np.unique(levels):  # one evaluator (obstacle set) per level
                 rows = np.flatnonzero(levels == level)
                 clearances = compute_transition_clearances(
-                    self.robot, evaluators(int(level)), starts[rows], ends[rows], self.transition_samples
+                    self.robot, evaluators(int(level)), starts[rows], ends[rows], self.transition_samples,
+                    exact_below_m=self.transition_clearance_m,
                 )
                 passable[rows] = clearances > self.transition_clearance_m
             return passable
