@@ -576,3 +576,21 @@ def test_pa10_q1_q2_grid_map_is_fast_enough(pa10_ik):
     assert 0 < solution.feasible.sum() < grid.size**2
     tcp, z_axis, _ = pa10_fk(solution.configurations[solution.reachable])
     assert np.abs(tcp - target[0]).max() < 1e-9 and np.abs(z_axis - target[1]).max() < 1e-9
+
+
+def test_compiled_elbow_circle_equals_the_numpy_reference_bitwise():
+    from avoidman_ros.core.ik import Pa10ArmAngleIK
+
+    ik = Pa10ArmAngleIK()
+    rng = np.random.default_rng(5)
+    wrists = np.concatenate([
+        rng.uniform(-1.2, 1.2, (500, 3)) + ik.shoulder_m,  # reachable and not
+        ik.shoulder_m + np.array([[0.0, 0.0, 0.5], [0.0, 0.0, -0.7], [0.0, 0.0, 0.0], [1e-17, 0.0, 0.0]]),  # vertical, D = 0
+        np.array([[np.nan, 0.0, 0.0], [np.inf, 0.0, 0.3]]),
+    ])
+    for rows in (wrists, wrists[:1], wrists[::3]):  # batch, one row, a strided view
+        with np.errstate(all="ignore"):
+            reference = ik._compute_circle_from_wrist_reference(rows)
+            compiled = ik._compute_circle_from_wrist(rows)
+        for key in ("u", "n0", "m0", "cos_beta", "sin_beta", "reachable"):
+            np.testing.assert_array_equal(compiled[key], reference[key], err_msg=key)

@@ -702,6 +702,59 @@ def _solve_spherical_pair(
     return q_a, q_b
 
 
+@kernel
+def _nan_to_num(value: float) -> float:
+    """``np.nan_to_num`` of one float: NaN → 0, ±inf → ± the largest finite double."""
+    if np.isnan(value):
+        return 0.0
+    if value == np.inf:
+        return _LARGEST_DOUBLE
+    if value == -np.inf:
+        return -_LARGEST_DOUBLE
+    return value
+
+
+_LARGEST_DOUBLE = float(np.finfo(np.float64).max)
+
+
+@kernel
+def _elbow_circle(wrist, shoulder, d3_sq, d5_sq, two_d3_d5, two_d3, reach_limit, singular_tolerance,
+                  u, n0, m0, cos_beta, sin_beta, reachable):
+    """Elbow circle of each wrist centre: :meth:`Pa10ArmAngleIK._compute_circle_from_wrist_reference`.
+
+    Same operations in the same order as the numpy expressions (norms as ((x² + y²) + z²),
+    ``0.0 − x`` where numpy subtracts from a zero component, the cross product as ``np.cross``
+    forms it), so the same bits.
+    """
+    for b in range(wrist.shape[0]):
+        sx, sy, sz = wrist[b, 0] - shoulder[0], wrist[b, 1] - shoulder[1], wrist[b, 2] - shoulder[2]
+        distance = np.sqrt(sx * sx + sy * sy + sz * sz)
+        cos_q4 = (distance * distance - d3_sq - d5_sq) / two_d3_d5
+        reachable[b] = abs(cos_q4) <= reach_limit  # False for NaN
+        safe = distance > 1e-15
+        if safe:
+            ux, uy, uz = _nan_to_num(sx / distance), _nan_to_num(sy / distance), _nan_to_num(sz / distance)
+        else:
+            ux, uy, uz = 0.0, 0.0, 1.0
+        u[b, 0], u[b, 1], u[b, 2] = ux, uy, uz
+        # Reference n0: +z minus its u component; base x when s–w is vertical.
+        zx, zy, zz = 0.0 - uz * ux, 0.0 - uz * uy, 1.0 - uz * uz
+        if np.sqrt(zx * zx + zy * zy + zz * zz) < singular_tolerance:
+            nx, ny, nz = 1.0 - ux * ux, 0.0 - ux * uy, 0.0 - ux * uz
+        else:
+            nx, ny, nz = zx, zy, zz
+        norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        n0[b, 0], n0[b, 1], n0[b, 2] = nx, ny, nz
+        m0[b, 0] = uy * nz - uz * ny
+        m0[b, 1] = uz * nx - ux * nz
+        m0[b, 2] = ux * ny - uy * nx
+        value = _nan_to_num((d3_sq + distance * distance - d5_sq) / (two_d3 * (distance if safe else 1.0)))
+        value = -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+        cos_beta[b] = value
+        sin_beta[b] = np.sqrt(1.0 - value * value)
+
+
 class Pa10ArmAngleIK(RedundancyParametrization):
     r"""Analytic IK of the PA10-7C S-R-S arm for the 5-D task, parametrised by the arm angle ψ.
 
@@ -933,7 +986,35 @@ class Pa10ArmAngleIK(RedundancyParametrization):
         return max(sizes) if sizes else 1
 
     def _compute_circle_from_wrist(self, wrist: np.ndarray) -> dict:
-        """Elbow circle for a batch of wrist centres (ALGORITHMS §7)."""
+        """Elbow circle for a batch of wrist centres (ALGORITHMS §7), compiled.
+
+        :func:`_elbow_circle` repeats the operations of
+        :meth:`_compute_circle_from_wrist_reference` in its order (same bits, tests): at one
+        configuration (``compute_parameters`` of the arm, every period) the numpy version is
+        ~30 array operations, ~55 µs.
+        """
+        wrist = np.asarray(wrist, dtype=float)
+        batch = wrist.shape[0]
+        u, n0, m0 = np.empty((batch, 3)), np.empty((batch, 3)), np.empty((batch, 3))
+        cos_beta, sin_beta = np.empty(batch), np.empty(batch)
+        reachable = np.empty(batch, dtype=np.bool_)
+        d3, d5 = self.upper_arm_m, self.forearm_m
+        _elbow_circle(
+            wrist, self.shoulder_m, d3**2, d5**2, 2.0 * d3 * d5, 2.0 * d3, 1.0 + self.reach_tolerance,
+            self.singular_tolerance, u, n0, m0, cos_beta, sin_beta, reachable,
+        )
+        return {
+            "wrist": wrist,
+            "u": u,
+            "n0": n0,
+            "m0": m0,
+            "cos_beta": cos_beta,
+            "sin_beta": sin_beta,
+            "reachable": reachable,
+        }
+
+    def _compute_circle_from_wrist_reference(self, wrist: np.ndarray) -> dict:
+        """:meth:`_compute_circle_from_wrist` by numpy array operations (the reference)."""
         d3, d5 = self.upper_arm_m, self.forearm_m
         shoulder_to_wrist = wrist - self.shoulder_m
         distance = np.linalg.norm(shoulder_to_wrist, axis=-1)
