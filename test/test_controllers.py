@@ -564,3 +564,36 @@ def test_control_stage_history_is_the_last_samples_most_recent_first():
     snapshot = held.q_history.copy()
     control.compute(9.0, q + 1.0, None, ())
     assert held.q_history.tobytes() == snapshot.tobytes()
+
+
+def test_float_paths_of_preview_weights_and_speed_scaling_equal_numpy():
+    from avoidman_ros.core.controllers import compute_preview_weights, scale_to_speed_limits
+
+    def weights_reference(weights, valid):
+        masked = np.where(valid, weights, 0.0)
+        total = masked.sum()
+        return None if not total > 0.0 else masked / total
+
+    def ratio_reference(velocity, limits):
+        return float((np.abs(velocity) / limits).max())
+
+    rng = np.random.default_rng(8)
+    for _ in range(3000):
+        count = int(rng.integers(1, 10))
+        weights = rng.uniform(0.0, 1.0, count) * 10.0 ** rng.integers(-9, 1, count)
+        weights /= weights.sum()
+        valid = rng.random(count) < 0.7
+        got, expected = compute_preview_weights(weights, valid), weights_reference(weights, valid)
+        assert (got is None) == (expected is None)
+        if got is not None:
+            assert got.tobytes() == expected.tobytes()
+        velocity = rng.normal(0.0, 2.0, 7)
+        if rng.random() < 0.05:
+            velocity[rng.integers(7)] = np.nan
+        limits = rng.uniform(0.5, 3.0, 7)
+        scaled, scale = scale_to_speed_limits(velocity, limits)
+        ratio = ratio_reference(velocity, limits)
+        if ratio > 1.0:
+            assert scale == 1.0 / ratio and scaled.tobytes() == (velocity * (1.0 / ratio)).tobytes()
+        else:
+            assert scale == 1.0 and scaled is velocity

@@ -282,6 +282,18 @@ def compute_preview_weights(weights: np.ndarray, valid: np.ndarray) -> np.ndarra
         :math:`k_i [valid_i] / \\sum_j k_j [valid_j]`, shape (p,), or None when no valid preview has
         positive weight (the caller then uses l = 0).
     """
+    weights, flags = np.asarray(weights, dtype=float), np.asarray(valid, dtype=bool)
+    if weights.ndim == 1 and 0 < weights.shape[0] < 8 and flags.shape == weights.shape:
+        # On floats (p is 1..3 in practice): numpy sums fewer than 8 numbers left to right
+        # (its pairwise summation starts at blocks of 8), so the total and the quotients are
+        # the array path's bits.
+        masked = [weight if flag else 0.0 for weight, flag in zip(weights.tolist(), flags.tolist())]
+        total = masked[0]
+        for value in masked[1:]:
+            total += value
+        if not total > 0.0:
+            return None
+        return np.array([value / total for value in masked])
     masked = np.where(valid, weights, 0.0)
     total = masked.sum()
     if not total > 0.0:
@@ -300,7 +312,20 @@ def scale_to_speed_limits(joint_velocity: np.ndarray, limits_rad_s: np.ndarray) 
         ``(scaled q̇, scale)`` with scale = 1 / max_j(|q̇_j| / v_max_j) when that ratio exceeds 1,
         else 1; the direction of q̇ is unchanged.
     """
-    ratio = float((np.abs(joint_velocity) / limits_rad_s).max())
+    velocity, limits = np.asarray(joint_velocity, dtype=float), np.asarray(limits_rad_s, dtype=float)
+    limit_list = limits.tolist() if limits.ndim == 1 else []
+    if velocity.ndim == 1 and velocity.shape == limits.shape and velocity.size and min(limit_list) > 0.0:
+        # max_j |q̇_j| / v_max_j on floats; a NaN ratio makes the maximum NaN, as in numpy.
+        ratio = -math.inf
+        for value, limit in zip(velocity.tolist(), limit_list):
+            quotient = abs(value) / limit
+            if quotient != quotient:
+                ratio = quotient
+                break
+            if quotient > ratio:
+                ratio = quotient
+    else:
+        ratio = float((np.abs(joint_velocity) / limits_rad_s).max())
     if ratio > 1.0:
         scale = 1.0 / ratio
         return joint_velocity * scale, scale
