@@ -440,11 +440,16 @@ class HandTrajectory:
         Returns:
             Positions (B, 3) m and approaches (B, 3).
         """
+        times = np.asarray(times_s, dtype=float)
+        if times.ndim == 1:
+            values = times.tolist()
+            # _as_times' finiteness check on floats; the array path below raises its errors.
+            fast = self._compute_scalar_positions(values) if all(map(math.isfinite, values)) else None
+            if fast is not None:
+                positions, segment_list = fast
+                approaches = np.array([self._approach_lists[k] for k in segment_list])
+                return HandTargetBatch(times.copy(), positions, approaches)
         times = self._as_times(times_s)
-        fast = self._compute_scalar_positions(times.tolist())
-        if fast is not None:
-            positions, segment_list = fast
-            return HandTargetBatch(times.copy(), positions, self._approaches[segment_list])
         indices = self._segment_indices(np.clip(times, 0.0, self.duration_s))
         return HandTargetBatch(times.copy(), self.compute_positions(times), self._approaches[indices].copy())
 
