@@ -1268,6 +1268,10 @@ def _run_dense_levels(
             best_previous = 0
             for previous in range(previous_count):
                 previous_value = 0.0 if level == 0 else values[previous_begin + previous]
+                # A predecessor that cannot beat the best so far is never chosen (strict >, the
+                # lowest index wins ties): skip its joint test.
+                if not previous_value > best_value:
+                    continue
                 if not np.isfinite(previous_value) or excluded[previous, node - begin]:
                     continue
                 if use_labels:
@@ -1280,7 +1284,7 @@ def _run_dense_levels(
                     if not abs(configurations[node, joint] - previous_joint) <= steps[level, joint]:
                         within = False
                         break
-                if within and previous_value > best_value:
+                if within:
                     best_value = previous_value
                     best_previous = previous
             back_pointers[node] = best_previous
