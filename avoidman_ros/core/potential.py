@@ -16,6 +16,7 @@ below zero on contact.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -115,17 +116,27 @@ def compute_link_clearances(
         link_indices: 1-based link indices, e.g. intermediate links 1..n-1.
     """
     obstacle_set = obstacles if isinstance(obstacles, ObstacleSet) else ObstacleSet(tuple(obstacles))
-    indices = _check_link_indices(link_indices, state.joint_origins_m.shape[1])
-    return _capsule_clearances(state, obstacle_set, float(link_radius_m), indices,
-                               tuple(int(i) for i in indices), math.inf)
+    joint_count = state.joint_origins_m.shape[1]
+    if isinstance(link_indices, (tuple, range)):  # hashable: checked once (the simulator's every step)
+        indices, link_tuple = _checked_link_tuple(link_indices, joint_count)
+    else:
+        indices, link_tuple = _check_link_indices(link_indices, joint_count)
+    return _capsule_clearances(state, obstacle_set, float(link_radius_m), indices, link_tuple, math.inf)
 
 
-def _check_link_indices(link_indices: Sequence[int], joint_count: int) -> np.ndarray:
-    """Links as an int64 array, checked to lie in 1..n (the kernel does not bounds-check)."""
+def _check_link_indices(link_indices: Sequence[int], joint_count: int) -> tuple[np.ndarray, tuple[int, ...]]:
+    """Links as an int64 array and a tuple, checked to lie in 1..n (the kernel does not bounds-check)."""
     indices = np.asarray(link_indices, dtype=np.int64).reshape(-1)
     if indices.size and (indices.min() < 1 or indices.max() > joint_count):
         raise IndexError(f"link indices must be in 1..{joint_count}, got {indices.tolist()}")
-    return indices
+    indices.setflags(write=False)
+    return indices, tuple(int(i) for i in indices)
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_link_tuple(link_indices: tuple[int, ...] | range, joint_count: int) -> tuple[np.ndarray, tuple[int, ...]]:
+    """:func:`_check_link_indices` of a hashable sequence, cached (read-only array)."""
+    return _check_link_indices(link_indices, joint_count)
 
 
 def _capsule_clearances(
