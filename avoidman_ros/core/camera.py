@@ -166,12 +166,12 @@ def _box_window_overlap(center: np.ndarray, half_extents: np.ndarray, kind: int,
     px, py, pz = row[0], row[1], row[2]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = row[3], row[4], row[5], row[6], row[7], row[8], row[9], row[10], row[11]
     # Bounding-box half sizes along the world axes.
-    if kind == 1:
+    if kind == _KIND_BOX:
         hx, hy, hz = row[12], row[13], row[14]
         ax = abs(r00) * hx + abs(r01) * hy + abs(r02) * hz
         ay = abs(r10) * hx + abs(r11) * hy + abs(r12) * hz
         az = abs(r20) * hx + abs(r21) * hy + abs(r22) * hz
-    elif kind == 2:
+    elif kind == _KIND_CYLINDER:
         radius, half_length = row[12], row[13]
         # A disc of radius r with unit normal a spans r·sqrt(1 − a_i²) along axis i.
         ax = abs(r02) * half_length + radius * np.sqrt(max(0.0, 1.0 - r02 * r02))
@@ -186,7 +186,7 @@ def _box_window_overlap(center: np.ndarray, half_extents: np.ndarray, kind: int,
         return 0
     # The primitive's point closest to the window centre, in the primitive's frame (R^T (c − p)).
     dx, dy, dz = cx - px, cy - py, cz - pz
-    if kind == 0:
+    if kind == _KIND_SPHERE:
         distance = np.sqrt(dx * dx + dy * dy + dz * dz)
         scale = 1.0 if distance <= row[12] else row[12] / distance
         qx, qy, qz = px + scale * dx, py + scale * dy, pz + scale * dz
@@ -194,7 +194,7 @@ def _box_window_overlap(center: np.ndarray, half_extents: np.ndarray, kind: int,
         lx = r00 * dx + r10 * dy + r20 * dz
         ly = r01 * dx + r11 * dy + r21 * dz
         lz = r02 * dx + r12 * dy + r22 * dz
-        if kind == 1:
+        if kind == _KIND_BOX:
             lx = min(max(lx, -row[12]), row[12])
             ly = min(max(ly, -row[13]), row[13])
             lz = min(max(lz, -row[14]), row[14])

@@ -42,10 +42,9 @@ from avoidman_ros.core.planner import (
     PlannerOutput,
     build_amsip_evaluator,
 )
-from avoidman_ros.core.potential import FirasPotential
+from avoidman_ros.core.potential import FirasPotential, LinkClearances
 from avoidman_ros.core.robot import Robot, TaskKind
 from avoidman_ros.core.scenario import Scenario
-from avoidman_ros.core.potential import LinkClearances
 from avoidman_ros.core.simulator import KinematicSimulator, StepResult
 
 #: Modes whose controller consumes imaginary manipulators from the on-line planner.
@@ -359,7 +358,7 @@ class SimulationStage:
             return step, self.monitor.compute_sample(step)
         step = self.simulator.step(command, check_contacts=False)
         sample, clearances = self.monitor.compute_sample_and_clearances(step)
-        if clearances.link_indices != self.simulator._links:  # another link set: the simulator's own check
+        if clearances.link_indices != self.simulator.link_indices:  # another link set: the simulator's own check
             collisions, min_clearance = self.simulator.compute_contacts(step.q, step.time_s)
             self.simulator.collision_events.extend(collisions)
         else:

@@ -103,7 +103,8 @@ class StepResult:
         joint_limited: Joints clipped to a position limit, (n,) bool.
         collisions: Collision events of this step.
         min_clearance_m: Smallest clearance of each intermediate link 1..n−1 over the primitives
-            present, (n−1,), m; +inf where there is none.
+            present, (n−1,), m; +inf where there is none. None from a step made with
+            ``check_contacts=False`` (not checked yet).
     """
 
     time_s: float
@@ -183,6 +184,11 @@ class KinematicSimulator:
         self._obstacle_set: ObstacleSet | None = None
         self.reset(np.zeros(robot.nq))
 
+    @property
+    def link_indices(self) -> tuple[int, ...]:
+        """The links the collision check covers, 1-based: the intermediate links 1..n−1."""
+        return self._links
+
     def reset(self, q0: np.ndarray, t0: float = 0.0, velocity0: np.ndarray | None = None) -> None:
         """Start over at q0 (at rest unless ``velocity0`` is given) and clear the counters.
 
@@ -227,10 +233,10 @@ class KinematicSimulator:
         if command.shape != (self.robot.nq,):
             raise ValueError(f"command must have shape ({self.robot.nq},), got {command.shape}")
         # The arithmetic runs on Python floats (n ≤ 7 joints: numpy's per-call overhead is ten
-        # times the work). Each line is the float form of the array expression in its comment,
-        # with the same IEEE operations in the same order, so the numbers are numpy's; the
-        # clamps follow np.clip with array bounds (a bound equal to the value wins, which only
-        # matters for the sign of a zero). _step_arrays is the array form, kept as the reference.
+        # times the work). Each list below is the float form of the same line of _step_arrays
+        # (the array form, kept as the reference), with the same IEEE operations in the same
+        # order, so the numbers are numpy's; the clamps follow np.clip with array bounds (a
+        # bound equal to the value wins, which only matters for the sign of a zero).
         commands = command.tolist()
         limits = self._speed_limit_list
         # A NaN component (a broken controller) holds its joint, like a drive rejecting the
