@@ -211,6 +211,10 @@ def _box_window_overlap(center: np.ndarray, half_extents: np.ndarray, kind: int,
     return -1
 
 
+#: A unit ball at the origin: the row :class:`CameraWindow` warms the kernel up with.
+_WARM_UP_ROW = _overlap_row(Sphere(np.zeros(3), 1.0))[1]
+
+
 class CameraWindow:
     """Camera window that moves with the hand, with obstacle memory and seeded noise.
 
@@ -254,6 +258,10 @@ class CameraWindow:
                 raise ValueError(f"camera half_extents_m must be 3 numbers > 0, got {given}")
             self.half_extents_m = half
             self._window_shape = coal.Box(2.0 * half)
+            # Compile (or load from numba's cache) the window kernel now, with the argument
+            # types of compute_measurement: a scene whose first primitive appears later must
+            # not compile it inside a lockstep step (episode.warm_up_kernels sees no primitive).
+            _box_window_overlap(np.zeros(3), half, _KIND_SPHERE, _WARM_UP_ROW, DECISION_TOLERANCE_M)
         else:
             if radius_m is None or half_extents_m is not None:
                 raise ValueError("a sphere camera window needs radius_m and no half_extents_m")
