@@ -331,3 +331,22 @@ def test_pruned_transition_clearances_give_the_same_edge_test(robot, threshold):
     at_or_below = pruned <= threshold
     np.testing.assert_array_equal(pruned[at_or_below], exact[at_or_below])
     assert np.all(pruned >= exact)
+
+
+def test_amsip_where_equals_the_gathered_batch_bitwise(robot):
+    obstacles = _scene(robot)
+    evaluator = AmsipEvaluator(
+        robot, ObstaclePotential(obstacles, FirasPotential(2e-3, 0.3, floor_distance_m=0.02), robot.link_radius_m,
+                                 range(1, robot.nq))
+    )
+    q_all = _configurations(robot, count=80, seed=13)
+    rows = np.random.default_rng(2).random(q_all.shape[0]) < 0.6
+    rows[-2:] = True  # the special (singular) configurations: the SVD path
+    expected = np.full(q_all.shape[0], -np.inf)
+    expected[rows] = evaluator.compute_batch_reference(q_all[rows], exact_clearances=False).amsip
+    np.testing.assert_array_equal(evaluator.compute_amsip_where(q_all, rows), expected)
+    without_singular = rows.copy()
+    without_singular[-2:] = False
+    expected[-2:] = -np.inf
+    np.testing.assert_array_equal(evaluator.compute_amsip_where(q_all, without_singular), expected)
+    assert np.all(evaluator.compute_amsip_where(q_all, np.zeros(q_all.shape[0], dtype=bool)) == -np.inf)

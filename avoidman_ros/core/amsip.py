@@ -27,6 +27,7 @@ from avoidman_ros.core.avoidance import (
     intermediate_tip_jacobians,
 )
 from avoidman_ros.core.compiled import kernel, pairwise_sum
+from avoidman_ros.core.kinematics import _compute_chain_and_jacobians
 from avoidman_ros.core.potential import (
     JointLimitBarrier,
     LinkClearances,
@@ -100,6 +101,10 @@ class AmsipEvaluator:
         self._nominal: np.ndarray = np.ascontiguousarray(self.nominal_ranks, dtype=np.int64)
         self._planar: bool = robot.task_kind is TaskKind.PLANAR_POSITION
         self._no_barrier: np.ndarray = np.zeros(0)
+        # compute_amsip_where in one call: planar task Jacobian, S composed in the kernel, no barrier.
+        self._rows_compiled: bool = (
+            self._planar and self._amsi_compiled and joint_limit_barrier is None and robot.nq > robot.task_dimension
+        )
 
     def compute_amsip(self, configurations: np.ndarray) -> np.ndarray:
         """AMSIP only, (B,): equal to ``compute_batch(configurations).amsip``, computed faster.
@@ -110,6 +115,44 @@ class AmsipEvaluator:
         evaluation, which needs nothing else.
         """
         return self.compute_batch(configurations, exact_clearances=False).amsip
+
+    def compute_amsip_where(self, configurations: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """AMSIP of the rows where ``rows`` is True, −inf elsewhere, (B,).
+
+        Equal to ``compute_amsip(configurations[rows])`` scattered into a −inf array. For a planar
+        arm without joint-limit barrier (the task Jacobian is a slice of the link-point ones) it is
+        one compiled call (:func:`_evaluate_rows`: no gather, no intermediate outputs); otherwise,
+        and for the rare rows that need the SVD path, it is exactly that.
+
+        Args:
+            configurations: Joint angles in rad, (B, n).
+            rows: (B,) bool, the configurations to evaluate (e.g. the IK-feasible ones).
+        """
+        q = np.asarray(configurations, dtype=float)
+        if q.ndim != 2 or not q.flags.c_contiguous:
+            q = np.ascontiguousarray(np.atleast_2d(q))
+        selected = np.ascontiguousarray(rows, dtype=np.bool_)
+        if self._rows_compiled:
+            amsip = np.empty(q.shape[0])
+            potential_model = self.obstacle_potential
+            firas = potential_model.firas
+            kinematics = self.robot.kinematics
+            obstacle_set = potential_model.obstacle_set
+            done = _evaluate_rows(
+                q, selected, kinematics._constant, kinematics._cosine, kinematics._sine, kinematics._hand,
+                kinematics.axes, self._nominal, avoidance._BALL_VOLUMES, float(avoidance.DEFAULT_RANK_TOLERANCE),
+                avoidance._QR_SUSPICION_RATIO, potential_model._checked_links(self.robot.nq),
+                obstacle_set._packed_kinds, obstacle_set._packed_rows, potential_model.link_radius_m,
+                potential_model.near_cutoff_m, 0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m,
+                firas.influence_distance_m, firas.floor_distance_m, self.link_weights, amsip,
+            )
+            if done:
+                return amsip
+        amsip = np.full(q.shape[0], -np.inf)
+        chosen = np.flatnonzero(selected)
+        if chosen.size:
+            amsip[chosen] = self.compute_amsip(q[chosen])
+        return amsip
 
     def compute_batch(self, configurations: np.ndarray, exact_clearances: bool = True) -> AmsipBatch:
         """AMSIP of a batch of configurations (B, n), with its parts.
@@ -341,3 +384,64 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
     for b in range(batch):
         fallback_count += fallback[b]
     return fallback_count
+
+
+@kernel
+def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, ball_volumes, rank_tolerance,
+                   suspicion_ratio, links, kinds, rows, radius_m, cutoff_m, half_gain, negative_gain,
+                   inverse_influence, influence_m, floor_m, weights, amsip):
+    """:meth:`AmsipEvaluator.compute_amsip_where` of a planar arm: gather, kinematics, :func:`_evaluate`.
+
+    The selected rows are copied in order, their chain state and link-point Jacobians computed
+    (:func:`~avoidman_ros.core.kinematics._compute_chain_and_jacobians`), the task Jacobian taken
+    as the hand point's x, y rows, and :func:`_evaluate` run with the near-clearance cutoff: the
+    same operations as ``compute_amsip(q[selected])``.
+
+    Returns:
+        False (``amsip`` incomplete) if some row needs the SVD path: the caller then evaluates
+        the rows the general way.
+    """
+    batch, joints = q.shape
+    count = 0
+    for b in range(batch):
+        count += selected[b]
+    chosen = np.empty((count, joints))
+    row = 0
+    for b in range(batch):
+        if selected[b]:
+            for j in range(joints):
+                chosen[row, j] = q[b, j]
+            row += 1
+    origins = np.empty((count, joints, 3))
+    world_axes = np.empty((count, joints, 3))
+    hand_position = np.empty((count, 3))
+    hand_rotation = np.empty((count, 3, 3))
+    jacobians = np.empty((count, joints + 1, 3, joints))
+    _compute_chain_and_jacobians(chosen, constant, cosine, sine, hand, axes, origins, world_axes, hand_position,
+                                 hand_rotation, jacobians)
+    link_count, obstacle_count = links.shape[0], kinds.shape[0]
+    tips = joints - 1
+    ranks = np.empty((count, tips), dtype=np.int64)
+    volumes = np.empty((count, tips))
+    manipulability = np.empty(count)
+    fallback = np.empty(count, dtype=np.bool_)
+    clearance = np.empty((count, link_count, obstacle_count))
+    fraction = np.empty((count, link_count, obstacle_count))
+    gradient = np.empty((count, link_count, obstacle_count, 3))
+    scalars = np.empty((6, count))
+    fallback_count = _evaluate(
+        jacobians, jacobians[:, joints, :2, :], 2, nominal, ball_volumes, rank_tolerance, suspicion_ratio, origins,
+        hand_position, links, kinds, rows, radius_m, cutoff_m, half_gain, negative_gain, inverse_influence,
+        influence_m, floor_m, weights, np.zeros(0), False, ranks, volumes, manipulability, fallback, clearance,
+        fraction, gradient, scalars,
+    )
+    if fallback_count:
+        return False
+    row = 0
+    for b in range(batch):
+        if selected[b]:
+            amsip[b] = scalars[4, row]
+            row += 1
+        else:
+            amsip[b] = -np.inf
+    return True

@@ -1749,6 +1749,8 @@ def _evaluate_feasible(
     evaluator: AmsipEvaluator, configurations: np.ndarray, feasible: np.ndarray, chunk_size: int = 8192
 ) -> np.ndarray:
     """AMSIP of the feasible rows (−inf elsewhere), in chunks to bound the memory."""
+    if configurations.shape[0] <= chunk_size:  # one call, no gather (the GA's batches)
+        return evaluator.compute_amsip_where(configurations, feasible)
     amsip = np.full(configurations.shape[0], -np.inf)
     rows = np.flatnonzero(feasible)
     for start in range(0, rows.size, chunk_size):
