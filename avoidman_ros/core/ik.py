@@ -129,6 +129,15 @@ def wrap_into_limits(
 
 
 @kernel
+def _any_outside(values: np.ndarray, count: int) -> bool:
+    """Whether some of the int ``values`` is outside 0..count−1."""
+    for value in values:
+        if value < 0 or value >= count:
+            return True
+    return False
+
+
+@kernel
 def _wrap_angle_to_pi(angle: float) -> float:
     """:func:`wrap_to_pi` of one angle (same operations: mod 2π after +π, then −π; −π → +π)."""
     shifted = angle + np.pi
@@ -428,7 +437,7 @@ class RedundancyParametrization(abc.ABC):
         branches = np.asarray(branches, dtype=int)
         if branches.shape != (batch,):
             branches = np.broadcast_to(branches, (batch,))
-        if batch and (branches.min() < 0 or branches.max() >= self.branch_count):
+        if batch and _any_outside(branches, self.branch_count):  # one compiled pass, not min() and max()
             raise ValueError(f"branch indices must be in 0..{self.branch_count - 1}")
         return branches
 

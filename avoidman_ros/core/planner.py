@@ -47,6 +47,7 @@ from avoidman_ros.core.ik import (
     IKSolution,
     Pa10Target,
     RedundancyParametrization,
+    _any_outside,
     make_redundancy_parametrization,
 )
 from avoidman_ros.core.kinematics import _compute_chain
@@ -684,15 +685,6 @@ def _advance_population(
     for row in range(immigrant_count):
         new_branches[first_immigrant + row] = _next_bounded(core, head, 0, branch_count)
     return winners, feasible_winners, new_parameters, new_branches, keep_priority
-
-
-@kernel
-def _any_outside(values: np.ndarray, count: int) -> bool:
-    """Whether some of the int ``values`` is outside 0..count−1."""
-    for value in values:
-        if value < 0 or value >= count:
-            return True
-    return False
 
 
 @kernel
