@@ -281,12 +281,13 @@ def _scalar_form(segment: object) -> tuple | None:
     the differences and the velocity are computed component by component exactly as
     :meth:`LineSegment.compute_positions` and :meth:`LineSegment.compute_velocities` compute them.
     """
-    if isinstance(segment, LineSegment):
+    # Exact types: a subclass may compute its positions otherwise.
+    if type(segment) is LineSegment:
         start, end = segment.start_m.tolist(), segment.end_m.tolist()
         delta = tuple(e - s for s, e in zip(start, end))
         velocity = tuple(d / segment.duration_s for d in delta)
         return ("line", tuple(start), delta, segment.duration_s, velocity)
-    if isinstance(segment, _HoldSegment):
+    if type(segment) is _HoldSegment:
         return ("hold", tuple(np.asarray(segment.position_m, dtype=float).tolist()), (0.0, 0.0, 0.0))
     return None
 
