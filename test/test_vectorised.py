@@ -350,3 +350,36 @@ def test_amsip_where_equals_the_gathered_batch_bitwise(robot):
     expected[-2:] = -np.inf
     np.testing.assert_array_equal(evaluator.compute_amsip_where(q_all, without_singular), expected)
     assert np.all(evaluator.compute_amsip_where(q_all, np.zeros(q_all.shape[0], dtype=bool)) == -np.inf)
+
+
+def test_a_cached_caller_is_recompiled_when_its_callee_module_changes(tmp_path):
+    """numba's disk cache keys a kernel on its own file only; ``kernel_calling`` adds its callees'."""
+    import subprocess
+    import sys
+    import textwrap
+
+    (tmp_path / "callee_module.py").write_text(textwrap.dedent("""
+        from avoidman_ros.core.compiled import kernel
+
+        @kernel
+        def value():
+            return 1.0
+    """))
+    (tmp_path / "caller_module.py").write_text(textwrap.dedent("""
+        import callee_module
+        from avoidman_ros.core.compiled import kernel_calling
+
+        @kernel_calling(callee_module)
+        def twice():
+            return 2.0 * callee_module.value()
+    """))
+    environment = {**__import__("os").environ, "PYTHONPATH": f"{tmp_path}:{__import__('os').getcwd()}"}
+
+    def run() -> float:
+        command = [sys.executable, "-c", "import caller_module; print(caller_module.twice())"]
+        return float(subprocess.run(command, env=environment, capture_output=True, text=True, check=True).stdout)
+
+    assert run() == 2.0
+    assert run() == 2.0  # loaded from the cache
+    (tmp_path / "callee_module.py").write_text((tmp_path / "callee_module.py").read_text().replace("1.0", "5.0"))
+    assert run() == 10.0  # not the stale cached 2.0

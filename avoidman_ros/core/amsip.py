@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoidman_ros.core import avoidance
+from avoidman_ros.core import avoidance, compiled, kinematics, segment_kernels
 from avoidman_ros.core.avoidance import (
     AvoidanceEllipsoid,
     compute_amsi,
@@ -26,7 +26,7 @@ from avoidman_ros.core.avoidance import (
     compute_null_space_projector,
     intermediate_tip_jacobians,
 )
-from avoidman_ros.core.compiled import kernel, pairwise_sum
+from avoidman_ros.core.compiled import kernel_calling, pairwise_sum
 from avoidman_ros.core.kinematics import _compute_chain_and_jacobians
 from avoidman_ros.core.potential import (
     JointLimitBarrier,
@@ -309,7 +309,7 @@ def _generic_ranks(robot: Robot, sample_count: int = 32) -> np.ndarray:
     return _NOMINAL_RANK_CACHE[key]
 
 
-@kernel
+@kernel_calling(avoidance, segment_kernels, compiled)
 def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, ball_volumes, rank_tolerance,
               suspicion_ratio, origins, hand_position, links, kinds, rows, radius_m, cutoff_m, half_gain,
               negative_gain, inverse_influence, influence_m, floor_m, weights, barrier, use_barrier,
@@ -386,7 +386,7 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
     return fallback_count
 
 
-@kernel
+@kernel_calling(avoidance, segment_kernels, compiled, kinematics)
 def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, ball_volumes, rank_tolerance,
                    suspicion_ratio, links, kinds, rows, radius_m, cutoff_m, half_gain, negative_gain,
                    inverse_influence, influence_m, floor_m, weights, amsip):

@@ -13,6 +13,9 @@ path, coal, or a closed form.
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
+from types import ModuleType
 
 import numba
 import numpy as np
@@ -21,6 +24,43 @@ import numpy as np
 #: semantics kept (no ``fastmath``: results must equal the reference paths to rounding), and the
 #: GIL released so a node's executor threads are not blocked while a kernel runs.
 kernel = functools.partial(numba.njit, cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+
+def kernel_calling(*modules: ModuleType):
+    """:data:`kernel` for a kernel that calls kernels of other ``modules``.
+
+    A compiled caller embeds its callees, but numba's disk cache is keyed on the caller's own
+    source file only: after a callee's module changes, the cached caller would keep the old
+    callee (wrong results, or a crash if its signature changed). This decorator records a digest
+    of the callees' source files next to the cache and drops the caller's cached machine code
+    when it differs, so the caller is recompiled once.
+
+    Args:
+        modules: The modules whose kernels the decorated kernel calls.
+    """
+
+    def decorate(function):
+        dispatcher = kernel(function)
+        digest = hashlib.sha256()
+        for module in modules:
+            with open(module.__file__, "rb") as source:
+                digest.update(source.read())
+        try:
+            marker = os.path.join(dispatcher._cache.cache_path, f"{function.__module__}.{function.__qualname__}.deps")
+            with open(marker, encoding="ascii") as stream:
+                recorded = stream.read()
+        except (AttributeError, OSError):
+            recorded = None
+        if recorded != digest.hexdigest():
+            try:
+                dispatcher._cache.flush()
+                with open(marker, "w", encoding="ascii") as stream:
+                    stream.write(digest.hexdigest())
+            except (AttributeError, OSError):
+                pass  # no cache (e.g. read-only tree): numba compiles in memory anyway
+        return dispatcher
+
+    return decorate
 
 
 @kernel

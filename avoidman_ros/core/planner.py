@@ -40,8 +40,9 @@ from numba.np.random._constants import wi_double as _ZIGGURAT_W
 from numba.np.random._constants import ziggurat_nor_inv_r as _ZIGGURAT_INVERSE_R
 from numba.np.random._constants import ziggurat_nor_r as _ZIGGURAT_R
 
+from avoidman_ros.core import kinematics, segment_kernels
 from avoidman_ros.core.amsip import AmsipEvaluator
-from avoidman_ros.core.compiled import kernel
+from avoidman_ros.core.compiled import kernel, kernel_calling
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.ik import (
     IKSolution,
@@ -1872,7 +1873,7 @@ def compute_transition_clearances_reference(
     return result
 
 
-@kernel
+@kernel_calling(kinematics, segment_kernels)
 def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand, axes, links, kinds, rows,
                            radius_m, cutoff_m, result):
     """Smallest capsule clearance over the interior samples of every edge (compiled).
