@@ -496,7 +496,9 @@ def compute_capsule_clearances(origins, hand_position, link_indices, kinds, rows
     scratch = np.empty(25)  # work space of the box and cylinder kernels (no allocation per pair)
     joints = origins.shape[1]
     # Primitive outermost, its row taken once: a view per pair (``rows[k]`` in the inner loop)
-    # costs a reference count update each, about as much as the pruned pairs themselves.
+    # costs a reference count update each, about as much as the pruned pairs themselves. The
+    # segment of a link is read inline (here and in planner._transition_clearances): a shared
+    # helper returning the six floats measured 3× slower (11 → 35 µs for the GA's batch).
     for k in range(kinds.shape[0]):
         kind = kinds[k]
         row = rows[k]
