@@ -132,15 +132,17 @@ class AmsipEvaluator:
         if q.ndim != 2 or not q.flags.c_contiguous:
             q = np.ascontiguousarray(np.atleast_2d(q))
         selected = np.ascontiguousarray(rows, dtype=np.bool_)
+        if selected.shape != (q.shape[0],):  # the kernel does not bounds-check
+            raise ValueError(f"rows must be ({q.shape[0]},) bool, got shape {selected.shape}")
         if self._rows_compiled:
             amsip = np.empty(q.shape[0])
             potential_model = self.obstacle_potential
             firas = potential_model.firas
-            kinematics = self.robot.kinematics
+            chain = self.robot.kinematics
             obstacle_set = potential_model.obstacle_set
             done = _evaluate_rows(
-                q, selected, kinematics._constant, kinematics._cosine, kinematics._sine, kinematics._hand,
-                kinematics.axes, self._nominal, avoidance._BALL_VOLUMES, float(avoidance.DEFAULT_RANK_TOLERANCE),
+                q, selected, chain._constant, chain._cosine, chain._sine, chain._hand,
+                chain.axes, self._nominal, avoidance._BALL_VOLUMES, float(avoidance.DEFAULT_RANK_TOLERANCE),
                 avoidance._QR_SUSPICION_RATIO, potential_model._checked_links(self.robot.nq),
                 obstacle_set._packed_kinds, obstacle_set._packed_rows, potential_model.link_radius_m,
                 potential_model.near_cutoff_m, 0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m,

@@ -1818,7 +1818,7 @@ def compute_transition_clearances(
         return result
     fractions = _sample_fractions(sample_count)
     potential = evaluator.obstacle_potential
-    kinematics = robot.kinematics
+    chain = robot.kinematics
     obstacle_set = potential.obstacle_set
     links = potential._checked_links(n)
     # Bare-segment cutoff: bound > ρ_t + r + margin ⇒ ρ = sd − r > ρ_t despite rounding.
@@ -1826,8 +1826,8 @@ def compute_transition_clearances(
     # One compiled call: samples, their FK and every (link, primitive) pair, edge by edge (the
     # chunks of :func:`compute_transition_clearances_reference` only bound its memory).
     _transition_clearances(
-        np.ascontiguousarray(starts), np.ascontiguousarray(ends), fractions, kinematics._constant,
-        kinematics._cosine, kinematics._sine, kinematics._hand, kinematics.axes, links, obstacle_set._packed_kinds,
+        np.ascontiguousarray(starts), np.ascontiguousarray(ends), fractions, chain._constant,
+        chain._cosine, chain._sine, chain._hand, chain.axes, links, obstacle_set._packed_kinds,
         obstacle_set._packed_rows, potential.link_radius_m, cutoff, result,
     )
     return result
