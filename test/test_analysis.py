@@ -27,6 +27,7 @@ from avoidman_ros.analysis import load_run
 from avoidman_ros.analysis import plots
 from avoidman_ros.analysis.metrics import compute_run_metrics, format_metrics_table
 from avoidman_ros.analysis.report import write_report
+from avoidman_ros.bag.recover import recover_bag
 from avoidman_ros.core.avoidance import compute_manipulability
 from avoidman_ros.core.metrics import SUMMARY_KEYS, EpisodeMetrics
 
@@ -364,6 +365,13 @@ def cut_in_the_last_chunk(source: Path, target: Path) -> None:
     """A crashed recorder: the file ends halfway through its last chunk (no summary, no footer)."""
     with open(source, "rb") as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
+    if len(chunks) < 2:
+        # The short run fits one 512 KiB chunk: the same messages as a recorder closing 64 KiB chunks.
+        rechunked = target.with_name("rechunked.mcap")
+        recover_bag(source, rechunked, chunk_size=64 * 1024)
+        source = rechunked
+        with open(source, "rb") as stream:
+            chunks = make_reader(stream).get_summary().chunk_indexes
     last = max(chunks, key=lambda chunk: chunk.chunk_start_offset)
     assert len(chunks) >= 2
     data = source.read_bytes()

@@ -61,7 +61,8 @@ def kill_mid_episode(network, directory, name: str, step: int, parameters: dict,
 
 
 def test_planner_killed_controller_falls_back_to_local_and_completes(network, tmp_path):
-    parameters = {"controller": {"plan_timeout_s": 1.0, "plan_staleness_s": 0.3}}
+    # One controller status per step (diagnostics_period_s 0): the fallback is read step by step.
+    parameters = {"controller": {"plan_timeout_s": 1.0, "plan_staleness_s": 0.3, "diagnostics_period_s": 0.0}}
     run, summary, _, survivors = kill_mid_episode(network, tmp_path, "planner", 40, parameters, 4.0)
     assert survivors == {"camera_window": True, "controller": True}
     assert summary["completed"] is True and summary["halted"] is False
@@ -144,7 +145,7 @@ def test_killed_nodes_restarted_rejoin_and_the_episode_completes(network, tmp_pa
     # Long waits: the graph waits for the restarted node instead of falling back or halting.
     parameters = {
         "simulator": {"command_timeout_s": 60.0, "resend_timeout_s": 0.5},
-        "controller": {"plan_timeout_s": 40.0},
+        "controller": {"plan_timeout_s": 40.0, "diagnostics_period_s": 0.0},  # a status per step
         "planner": {"camera_timeout_s": 30.0},
     }
     with Graph(network, tmp_path, SCENARIO, MODE, ["simulation.duration_s=4.0"], parameters, seed=SEED) as run:
@@ -169,7 +170,8 @@ def test_killed_nodes_restarted_rejoin_and_the_episode_completes(network, tmp_pa
 
 def test_planner_restarted_controller_returns_from_fallback(network, tmp_path):
     # The launcher's realtime timeouts: planner 0.2 s, controller 0.3 s, simulator 0.5 s.
-    with Graph(network, tmp_path, SCENARIO, MODE, ["simulation.duration_s=8.0"], realtime=True, seed=SEED) as run:
+    per_step = {"controller": {"diagnostics_period_s": 0.0}}  # the controller's mode at every step
+    with Graph(network, tmp_path, SCENARIO, MODE, ["simulation.duration_s=8.0"], per_step, realtime=True, seed=SEED) as run:
         run.wait_for_step(60)
         run.kill("planner")
         run.start("planner")

@@ -317,6 +317,23 @@ def duration_s(duration: Any) -> float:
     return int(duration.sec) + int(duration.nanosec) * 1e-9
 
 
+def status_compute_times(values: dict[str, str], stamp_ns: int) -> list[tuple[int, float]]:
+    """(stamp_ns, compute time µs) of every step a status covers.
+
+    A status of :class:`avoidman_ros.nodes.graph.DiagnosticsWindow` lists its window; an older one (one status per step)
+    has ``compute_time_us`` of its own stamp only.
+    """
+    if "window_compute_time_us" in values:
+        stamps = [int(v) for v in values["window_stamps_ns"].split(",") if v]
+        times = [float(v) for v in values["window_compute_time_us"].split(",") if v]
+        if len(stamps) != len(times):
+            raise ValueError(f"window_stamps_ns has {len(stamps)} entries, window_compute_time_us {len(times)}")
+        return list(zip(stamps, times))
+    if "compute_time_us" in values:
+        return [(stamp_ns, float(values["compute_time_us"]))]
+    return []
+
+
 def primitives_from_markers(message: Any, namespace_prefix: str = "") -> tuple[Primitive, ...]:
     """The primitives of an obstacle MarkerArray (inverse of ``nodes.messages.obstacle_markers``).
 
@@ -480,12 +497,11 @@ def _load(bag: BagReader, path: Path) -> BagRun:
                 stamp = stamp_ns(message.header.stamp)
                 for status in message.status:
                     if status.name in timings:
-                        for pair in status.values:
-                            if pair.key == "compute_time_us":
-                                try:
-                                    timings[status.name].setdefault(stamp, float(pair.value))
-                                except ValueError:
-                                    pass
+                        try:
+                            for step_stamp, compute_us in status_compute_times({pair.key: pair.value for pair in status.values}, stamp):
+                                timings[status.name].setdefault(step_stamp, compute_us)
+                        except ValueError:
+                            pass
     except (ValueError, TypeError, AttributeError, IndexError) as error:
         raise RunLoadError(
             f"{path}: a {topic} message is not in the layout avoidman-launch records: {' '.join(str(error).split())}"

@@ -33,12 +33,13 @@ from avoidman_ros.bag.writer import (
 )
 
 
-def recover_bag(source: str | os.PathLike[str], target: str | os.PathLike[str]) -> int:
+def recover_bag(source: str | os.PathLike[str], target: str | os.PathLike[str], chunk_size: int = DEFAULT_CHUNK_SIZE) -> int:
     """Copy the readable part of ``source`` into a complete bag ``target``.
 
     Args:
         source: A ROS 2 MCAP bag, usually truncated (a :class:`BagDamagedWarning` is raised then).
         target: New file; must not exist.
+        chunk_size: Uncompressed chunk size of the copy, bytes.
 
     Returns:
         Number of messages written.
@@ -59,7 +60,7 @@ def recover_bag(source: str | os.PathLike[str], target: str | os.PathLike[str]) 
     except OSError as error:
         raise BagError(f"{target}: cannot create bag: {error.strerror or error}") from None
     with stream:
-        writer = Writer(stream, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.ZSTD)
+        writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         writer.start(profile=reader.profile, library=f"{LIBRARY}; recovered from {reader.library}")
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}

@@ -54,16 +54,17 @@ def node_compute_times(bag: Path) -> dict[str, dict[str, float]]:
     """Median and p99 of each node's per-step ``compute_time_us`` from the bag's /diagnostics."""
     import numpy as np
 
+    from avoidman_ros.analysis.bag_run import status_compute_times
     from avoidman_ros.bag.reader import BagReader
 
     times: dict[str, list[float]] = {}
     try:
         reader = BagReader(bag)
         for message in reader.messages(["/diagnostics"]):
+            stamp = int(message.message.header.stamp.sec) * 1_000_000_000 + int(message.message.header.stamp.nanosec)
             for status in message.message.status:
-                for value in status.values:
-                    if value.key == "compute_time_us":
-                        times.setdefault(status.name.split("/")[0], []).append(float(value.value))
+                for _, compute_us in status_compute_times({value.key: value.value for value in status.values}, stamp):
+                    times.setdefault(status.name.split("/")[0], []).append(compute_us)
         reader.close()
     except Exception as error:  # the figure is a diagnostic; never fail the run for it
         return {"error": {"message": str(error)}}  # type: ignore[dict-item]

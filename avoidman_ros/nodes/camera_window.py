@@ -29,7 +29,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import MeasurementStage, build_controller_parameters  # noqa: E402
-from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
+from avoidman_ros.nodes import cdr, graph, messages, validation  # noqa: E402
 
 
 class CameraWindowNode(Node):
@@ -46,7 +46,7 @@ class CameraWindowNode(Node):
         self.obstacles_publisher = self.create_publisher(MarkerArray, graph.CAMERA_OBSTACLES, graph.STREAM_QOS)
         self.window_publisher = self.create_publisher(MarkerArray, graph.CAMERA_WINDOW, graph.STREAM_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
-        self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
+        cdr.subscribe(self, JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         self.readiness = graph.Readiness(
             self,
             {
@@ -57,8 +57,10 @@ class CameraWindowNode(Node):
             },
         )
         self.validator = validation.MessageValidator(self.get_logger())
+        self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "camera_window", scenario)
         self._last_stamp_ns: int | None = None
         self._cached: tuple[Path, MarkerArray, MarkerArray] | None = None
+        self._obstacles_template: tuple[tuple, MarkerArray] | None = None
 
     def on_joint_state(self, message: JointState) -> None:
         if not self.readiness.announced:
@@ -79,14 +81,25 @@ class CameraWindowNode(Node):
         current = encoding.round_trip_target(self.settings.scenario.trajectory.compute_target(time_s))
         future_ns = [encoding.time_to_nanoseconds(t) for t in measurement.future_times_s]
         path = messages.target_path(stamp_ns, current, future_ns, measurement.future_targets)
-        obstacles = messages.obstacle_markers(stamp_ns, measurement.seen_obstacles)
+        obstacles = self._obstacle_markers(stamp_ns, measurement.seen_obstacles)
+        # The planner and the controller wait for these two; the window is for the recorder.
+        self.targets_publisher.publish(path)
+        self.obstacles_publisher.publish(obstacles)
         hand, _ = self.robot.compute_hand_pose(q)
         window = self._window_markers(stamp_ns, self.stage.camera.compute_center(hand))
         self._last_stamp_ns, self._cached = stamp_ns, (path, obstacles, window)
-        self.targets_publisher.publish(path)
-        self.obstacles_publisher.publish(obstacles)
         self.window_publisher.publish(window)
         self._publish_diagnostics(stamp_ns, time.perf_counter() - started, measurement.visible_count, len(measurement.seen_obstacles))
+
+    def _obstacle_markers(self, stamp_ns: int, seen: tuple) -> MarkerArray:
+        # The same primitives as the last measurement (the world and the camera memoise them):
+        # a fresh array of the same markers under the new stamp, without re-encoding them.
+        previous = self._obstacles_template
+        if previous is not None and len(previous[0]) == len(seen) and all(a is b for a, b in zip(previous[0], seen)):
+            return messages.restamped_marker_array(previous[1], stamp_ns)
+        markers = messages.obstacle_markers(stamp_ns, seen)
+        self._obstacles_template = (tuple(seen), markers)
+        return markers
 
     def _window_markers(self, stamp_ns: int, center: np.ndarray) -> MarkerArray:
         camera = self.stage.camera
@@ -104,13 +117,8 @@ class CameraWindowNode(Node):
         return MarkerArray(markers=[marker])
 
     def _publish_diagnostics(self, stamp_ns: int, compute_s: float, visible: int, seen: int) -> None:
-        values = [
-            ("compute_time_us", f"{compute_s * 1e6:.1f}"),
-            ("visible_future_targets", str(visible)),
-            ("seen_obstacles", str(seen)),
-            *self.validator.diagnostic_values(),
-        ]
-        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "camera_window", DiagnosticStatus.OK, "", values))
+        values = [("visible_future_targets", str(visible)), ("seen_obstacles", str(seen)), *self.validator.diagnostic_values()]
+        self.diagnostics.add(stamp_ns, compute_s, DiagnosticStatus.OK, "", values, self.validator.total)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -41,7 +41,7 @@ from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.controllers import make_controller  # noqa: E402
 from avoidman_ros.core.episode import PLANNER_MODES, ControlStage, build_controller_parameters  # noqa: E402
 from avoidman_ros.core.planner import PlannerOutput  # noqa: E402
-from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
+from avoidman_ros.nodes import cdr, graph, messages, validation  # noqa: E402
 
 class ControllerNode(Node):
     """Publishes the command answering each (joint state, plan) pair."""
@@ -81,11 +81,12 @@ class ControllerNode(Node):
         self.command_publisher = self.create_publisher(JointState, graph.JOINT_COMMAND, graph.COMMAND_QOS)
         self.predictions_publisher = self.create_publisher(JointTrajectory, graph.CONTROLLER_PREDICTIONS, graph.COMMAND_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
-        self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
-        self.create_subscription(JointTrajectory, graph.PLANNER_IMAGINARY, self.on_plan, graph.COMMAND_QOS)
-        self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_camera_targets, graph.SENSOR_QOS)
+        self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "controller", self.settings.scenario)
+        cdr.subscribe(self, JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
+        cdr.subscribe(self, JointTrajectory, graph.PLANNER_IMAGINARY, self.on_plan, graph.COMMAND_QOS)
+        cdr.subscribe(self, Path, graph.CAMERA_TARGETS, self.on_camera_targets, graph.SENSOR_QOS)
         if self.uses_obstacles:
-            self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
+            cdr.subscribe(self, MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
         self.readiness = graph.Readiness(
             self,
             {
@@ -234,8 +235,8 @@ class ControllerNode(Node):
         self._last_stamp_ns, self._cached = stamp_ns, outgoing
         for publisher, message in outgoing:
             publisher.publish(message)
+        compute_s = time.perf_counter() - started
         values = [
-            ("compute_time_us", f"{(time.perf_counter() - started) * 1e6:.1f}"),
             ("speed_scaled", str(speed_scaled)),
             ("active_mode", active),
             ("plan_age_s", f"{plan_age_s:.6f}"),
@@ -243,7 +244,7 @@ class ControllerNode(Node):
             ("inputs_lost", ",".join(sorted(self._inputs.lost))),
             *self.validator.diagnostic_values(),
         ]
-        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "controller", level, text, values))
+        self.diagnostics.add(stamp_ns, compute_s, level, text, values, self.validator.total)
 
 
 def main(args: list[str] | None = None) -> int:

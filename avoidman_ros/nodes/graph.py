@@ -10,12 +10,13 @@ by re-publishing its cached answer instead of computing again, so a re-send neve
 
 from __future__ import annotations
 
+import gc
 import os
 import re
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -30,9 +31,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 
+from avoidman_ros.core import encoding
 from avoidman_ros.core.configuration import MAXIMUM_SEED, ConfigurationError, load_yaml_mapping
 from avoidman_ros.core.episode import warm_up_kernels
 from avoidman_ros.core.scenario import Scenario, load_scenario
+from avoidman_ros.nodes import messages
 
 # Topic names (README "Topics" documents each with type, QoS, publisher and subscribers).
 CLOCK = "/clock"
@@ -87,6 +90,110 @@ def declare_seconds(node: Node, name: str, default: float, description: str, low
     """Declare a double parameter in seconds (range ``low``..``high``) and return its value."""
     node.declare_parameter(name, default, descriptor(description, ParameterType.PARAMETER_DOUBLE, floating_point_range=(low, high)))
     return float(node.get_parameter(name).value)
+
+
+#: Default period of the visualization-only marker topics, s of sim time (10 Hz, what RViz needs).
+MARKER_PERIOD_S = 0.1
+
+
+class MarkerSchedule:
+    """When a node publishes its visualization-only markers (``marker_period_s``, sim time).
+
+    Markers are for RViz/Foxglove and nothing reads them back; each MarkerArray costs its
+    publisher 100–200 µs of DDS write per step on this machine, so they follow their own rate
+    instead of the control period: at stamps on the grid k·``marker_period_s``, the first stamp
+    of each period (0: every step).
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.period_ns: int = encoding.time_to_nanoseconds(declare_seconds(
+            node, "marker_period_s", MARKER_PERIOD_S, "publish visualization markers this often in sim time (0: every step)", 0.0, 60.0
+        ))
+        self._last_slot: int | None = None
+
+    def due(self, stamp_ns: int) -> bool:
+        """True for the first stamp of each period (and always with period 0)."""
+        if self.period_ns <= 0:
+            return True
+        slot = stamp_ns // self.period_ns
+        if slot == self._last_slot:
+            return False
+        self._last_slot = slot
+        return True
+
+
+#: Default longest time between two /diagnostics statuses of a node, s of sim time.
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def final_state_stamp_ns(scenario: Scenario) -> int:
+    """Stamp of the episode's last state (the one answered before the last step), ns."""
+    step_count = int(round(scenario.simulation.duration_s / scenario.simulation.step_s))
+    return encoding.time_to_nanoseconds(encoding.step_time_s(step_count - 1, scenario.simulation.step_s))
+
+
+class DiagnosticsWindow:
+    """A node's own /diagnostics status, published once per window of steps (``diagnostics_period_s``).
+
+    A status went out after every step: four DiagnosticArrays a step that only the recorder
+    reads, each 100–200 µs of DDS write plus the recorder's take on this 2-core machine. ROS
+    diagnostics are ~1 Hz status, so a status now goes out
+
+    * at once whenever its level, its message or the node's rejected-message count changes
+      (faults, recoveries and bad input keep their exact step),
+    * otherwise after ``diagnostics_period_s`` of sim time of steps, and after the episode's last
+      state (``final_stamp_ns``),
+
+    and carries every step of its window: ``window_stamps_ns`` and ``window_compute_time_us``
+    (comma-separated, one entry per answered state), besides ``compute_time_us`` of its own step.
+    An episode cut short (halt, stop) loses at most the last window's compute times.
+    """
+
+    def __init__(self, node: Node, publisher: Any, name: str, scenario: Scenario) -> None:
+        period_s = declare_seconds(
+            node, "diagnostics_period_s", DIAGNOSTICS_PERIOD_S, "longest sim time between two /diagnostics statuses (0: every step)", 0.0, 3600.0
+        )
+        self.steps_per_status: int = max(1, int(round(period_s / scenario.simulation.step_s))) if period_s > 0 else 1
+        self._publisher = publisher
+        self._name = name
+        self._final_stamp_ns = final_state_stamp_ns(scenario)
+        self._stamps_ns: list[int] = []
+        self._compute_us: list[float] = []
+        self._published_key: tuple | None = None
+        self._latest: tuple = ()
+
+    def add(self, stamp_ns: int, compute_s: float, level: bytes, text: str, values: Sequence[Any], rejected_total: int) -> None:
+        """Record one answered state; publish if due (see the class docstring).
+
+        Args:
+            stamp_ns: The state's stamp (the status's stamp).
+            compute_s: The node's compute time for it, s.
+            level: ``DiagnosticStatus.OK``, ``WARN`` or ``ERROR``.
+            text: The status message.
+            values: The status's other (key, value) pairs or KeyValues, as of this step.
+            rejected_total: The node's rejected-message count so far.
+        """
+        self._stamps_ns.append(int(stamp_ns))
+        self._compute_us.append(compute_s * 1e6)
+        self._latest = (stamp_ns, level, text, values)
+        key = (level, text, rejected_total)
+        if key == self._published_key and len(self._stamps_ns) < self.steps_per_status and stamp_ns < self._final_stamp_ns:
+            return
+        self._published_key = key
+        self.flush()
+
+    def flush(self) -> None:
+        """Publish the steps recorded since the last status, if any (the latest step's status)."""
+        if not self._stamps_ns:
+            return
+        stamp_ns, level, text, values = self._latest
+        window = [
+            ("compute_time_us", f"{self._compute_us[-1]:.1f}"),
+            ("window_stamps_ns", ",".join(map(str, self._stamps_ns))),
+            ("window_compute_time_us", ",".join(f"{value:.1f}" for value in self._compute_us)),
+        ]
+        self._stamps_ns, self._compute_us = [], []
+        self._publisher.publish(messages.diagnostics(stamp_ns, self._name, level, text, [*window, *values]))
 
 
 class NodeConfigurationError(ValueError):
@@ -399,6 +506,10 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    # Everything built so far (rclpy, numba, pinocchio, the warmed kernels: ~130 000 objects)
+    # lives to the end: keep it out of the collector, whose full passes took 33 ms each.
+    gc.collect()
+    gc.freeze()
     # rclpy's EventsExecutor (C++) dispatches callbacks as they arrive; the Python
     # SingleThreadedExecutor rebuilds its wait set on every spin and, measured with py-spy in a
     # lockstep run, spent 27–44 % of each node's CPU time there.

@@ -6,6 +6,7 @@ quaternions of :mod:`avoidman_ros.core.encoding`, which the in-process runner al
 
 from __future__ import annotations
 
+import copy as copy_module
 from collections.abc import Sequence
 
 import numpy as np
@@ -69,9 +70,9 @@ def joint_state(time_ns: int, names: Sequence[str], position: np.ndarray | None,
     """sensor_msgs/JointState (also used for velocity commands, stamped with the state they answer)."""
     message = JointState(header=header(time_ns, ""), name=list(names))
     if position is not None:
-        message.position = [float(v) for v in position]
+        message.position = np.asarray(position, dtype=float).tolist()
     if velocity is not None:
-        message.velocity = [float(v) for v in velocity]
+        message.velocity = np.asarray(velocity, dtype=float).tolist()
     return message
 
 
@@ -155,6 +156,21 @@ def obstacle_markers(time_ns: int, primitives: Sequence[Primitive], namespace_pr
     return MarkerArray(markers=markers)
 
 
+def restamped_marker_array(template: MarkerArray, time_ns: int) -> MarkerArray:
+    """A new MarkerArray with ``template``'s markers, each copied under the stamp ``time_ns``.
+
+    Copies, not the template's own markers: a message handed to ``publish`` (or cached for a
+    re-send) must not change afterwards.
+    """
+    stamp = time_message(time_ns)
+    markers = []
+    for marker in template.markers:
+        copy = copy_module.copy(marker)
+        copy.header = Header(stamp=stamp, frame_id=marker.header.frame_id)
+        markers.append(copy)
+    return MarkerArray(markers=markers)
+
+
 def marker_array_stamp_ns(message: MarkerArray) -> int:
     """Stamp of an obstacles message: its first marker's (-1 for an empty array)."""
     return time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
@@ -188,7 +204,7 @@ def joint_trajectory(
     """trajectory_msgs/JointTrajectory with one point per configuration at time_from_start = offset."""
     message = JointTrajectory(header=header(time_ns), joint_names=list(names))
     for offset, configuration in zip(offsets_s, configurations):
-        point = JointTrajectoryPoint(positions=[float(v) for v in configuration])
+        point = JointTrajectoryPoint(positions=np.asarray(configuration, dtype=float).tolist())
         point.time_from_start = duration_message(float(offset))
         message.points.append(point)
     return message

@@ -39,7 +39,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.camera import Measurement  # noqa: E402
 from avoidman_ros.core.episode import PlanningStage, build_controller_parameters  # noqa: E402
-from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
+from avoidman_ros.nodes import cdr, graph, messages, validation  # noqa: E402
 
 
 class PlannerNode(Node):
@@ -55,6 +55,7 @@ class PlannerNode(Node):
         self.camera_staleness_s = graph.declare_seconds(
             self, "camera_staleness_s", 0.5, "sim time the last camera measurement stands in for missing ones before the planner halts"
         )
+        self.marker_schedule = graph.MarkerSchedule(self)
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.stage = PlanningStage(scenario, self.robot, self.settings.mode, self.settings.seed)
@@ -63,9 +64,9 @@ class PlannerNode(Node):
         self.amsip_publisher = self.create_publisher(Float64MultiArray, graph.PLANNER_AMSIP, graph.COMMAND_QOS)
         self.markers_publisher = self.create_publisher(MarkerArray, graph.PLANNER_MARKERS, graph.STREAM_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
-        self.create_subscription(JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
-        self.create_subscription(Path, graph.CAMERA_TARGETS, self.on_targets, graph.SENSOR_QOS)
-        self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
+        cdr.subscribe(self, JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
+        cdr.subscribe(self, Path, graph.CAMERA_TARGETS, self.on_targets, graph.SENSOR_QOS)
+        cdr.subscribe(self, MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
         self.readiness = graph.Readiness(
             self,
             {
@@ -77,6 +78,7 @@ class PlannerNode(Node):
             },
         )
         self.validator = validation.MessageValidator(self.get_logger())
+        self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "planner", scenario)
         self._inputs = graph.StampedInputs(("state", "targets", "obstacles"), wait_timeout_s=self.camera_timeout_s)
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
@@ -178,7 +180,7 @@ class PlannerNode(Node):
             (self.plan_publisher, imaginary),
             (self.peaks_publisher, peaks),
             (self.amsip_publisher, amsip),
-            (self.markers_publisher, self._arm_markers(stamp_ns, plan)),
+            *([(self.markers_publisher, self._arm_markers(stamp_ns, plan))] if self.marker_schedule.due(stamp_ns) else []),
         ]
 
     def _arm_markers(self, stamp_ns: int, plan) -> MarkerArray:
@@ -197,11 +199,11 @@ class PlannerNode(Node):
         return MarkerArray(markers=markers)
 
     def _publish_diagnostics(self, stamp_ns: int, compute_s: float, plan, level: bytes, text: str, camera_age_s: float) -> None:
-        values = [("compute_time_us", f"{compute_s * 1e6:.1f}")]
+        values = []
         if plan is not None:
             values.append(("valid_previews", str(int(np.count_nonzero(plan.valid)))))
         values += [("camera_age_s", f"{camera_age_s:.6f}"), ("inputs_lost", ",".join(sorted(self._inputs.lost))), *self.validator.diagnostic_values()]
-        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "planner", level, text, values))
+        self.diagnostics.add(stamp_ns, compute_s, level, text, values, self.validator.total)
 
 
 def main(args: list[str] | None = None) -> int:

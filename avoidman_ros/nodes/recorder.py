@@ -61,7 +61,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo  # noqa: E402
 from avoidman_ros.bag import BagError, BagWriter  # noqa: E402
 from avoidman_ros.bag.reader import import_message_class  # noqa: E402
 from avoidman_ros.bag.writer import DEFAULT_CHUNK_SIZE, MAX_CHUNK_SIZE, MIN_CHUNK_SIZE  # noqa: E402
-from avoidman_ros.nodes import ShutdownRequest, spin_until  # noqa: E402
+from avoidman_ros.nodes import ShutdownRequest  # noqa: E402
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -309,16 +309,45 @@ class RecorderNode(Node):
         )
 
     def _make_callback(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
-        write = self._writer.write
-
         def on_message(data: bytes, info: dict[str, Any]) -> None:
-            # received_timestamp is the DDS reception time on the system clock (what rosbag2 uses
-            # as log time); fall back to now if the rmw does not provide it.
-            received = info.get("received_timestamp") or time.time_ns()
-            source = info.get("source_timestamp") or received
-            write(topic, data, log_time_ns=received, publish_time_ns=source)
+            self._write(topic, data, info)
+            # The executor's Python machinery (wait set, tasks, callback groups) costs ~150 µs
+            # a wake-up and takes one message each: with 16 topics a step it cost the recorder
+            # ~3 ms of CPU per step, which the 2-core graph could not spare. Take whatever else
+            # is already queued, on every topic, straight from the rmw.
+            self.take_pending()
 
         return on_message
+
+    def _write(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        # received_timestamp is the DDS reception time on the system clock (what rosbag2 uses
+        # as log time); fall back to now if the rmw does not provide it.
+        received = info.get("received_timestamp") or time.time_ns()
+        source = info.get("source_timestamp") or received
+        self._writer.write(topic, data, log_time_ns=received, publish_time_ns=source)
+
+    def take_pending(self, max_rounds: int = 16) -> int:
+        """Write every message already queued on any recorded topic, without the executor.
+
+        Args:
+            max_rounds: Passes over the subscriptions at most (bounds the time away from the
+                executor, hence the reaction to a stop request, under a flood).
+
+        Returns:
+            Messages written.
+        """
+        taken = 0
+        for _ in range(max_rounds):
+            taken_this_round = 0
+            for topic, subscription in self._subscriptions_by_topic.items():
+                with subscription.handle:
+                    while (message_and_info := subscription.handle.take_message(subscription.msg_type, True)) is not None:
+                        self._write(topic, *message_and_info)
+                        taken_this_round += 1
+            taken += taken_this_round
+            if taken_this_round == 0:
+                break
+        return taken
 
     def _flush(self) -> None:
         if not self._writer.closed:
@@ -358,6 +387,30 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+def record_until(executor: SingleThreadedExecutor, node: RecorderNode, stop: Callable[[], bool],
+                 period_s: float = 0.1, batch_s: float = 0.01) -> None:
+    """Spin until ``stop()``, taking messages in batches.
+
+    After the executor wakes for a message the loop waits ``batch_s`` and then takes everything
+    queued on every topic (:meth:`RecorderNode.take_pending`): the graph publishes a step's
+    messages in bursts, so one wake-up serves a burst instead of one message. Messages wait at
+    most ``batch_s`` longer in the reliable queues; their log time is their DDS receive time
+    either way.
+
+    Args:
+        executor: The executor with the recorder added.
+        node: The recorder.
+        stop: Checked between batches and at least every ``period_s``.
+        period_s: Longest wait inside the executor, s.
+        batch_s: Pause between a wake-up and the batch take, s.
+    """
+    while executor.context.ok() and not stop():
+        executor.spin_once(timeout_sec=period_s)
+        if node.message_count and not stop():
+            time.sleep(batch_s)
+            node.take_pending()
+
+
 def drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
     """Take messages that already arrived before closing: until quiet or ``DRAIN_MAX_S``."""
     deadline = time.monotonic() + DRAIN_MAX_S
@@ -379,7 +432,7 @@ def main(args: list[str] | None = None) -> int:
         node = RecorderNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_until(executor, lambda: shutdown.requested or node.failure is not None)
+        record_until(executor, node, lambda: shutdown.requested or node.failure is not None)
         if node.failure is not None:
             status = EXIT_FAILED
         elif shutdown.signal_count < 2:

@@ -54,7 +54,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import SimulationStage  # noqa: E402
 from avoidman_ros.core.metrics import METRICS_LABEL, EpisodeMetrics, StepSample  # noqa: E402
-from avoidman_ros.nodes import graph, messages, validation  # noqa: E402
+from avoidman_ros.nodes import cdr, graph, messages, validation  # noqa: E402
 
 STEPPING_MODES = ("lockstep", "realtime")
 
@@ -105,6 +105,8 @@ class SimulatorNode(Node):
         self.summary_path: str = self.get_parameter("summary_path").value
         self.progress_interval_s: float = self.get_parameter("progress_interval_s").value
 
+        self.marker_schedule = graph.MarkerSchedule(self)
+
         self.robot = scenario.build_robot()
         self.stage = SimulationStage(scenario, self.robot)
         self.step_s = scenario.simulation.step_s
@@ -127,10 +129,11 @@ class SimulatorNode(Node):
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
         )
-        self.create_subscription(JointState, graph.JOINT_COMMAND, self.on_command, graph.COMMAND_QOS)
+        cdr.subscribe(self, JointState, graph.JOINT_COMMAND, self.on_command, graph.COMMAND_QOS)
         self.create_subscription(String, graph.READY, self.on_ready, graph.LATCHED_QOS)
 
         self.validator = validation.MessageValidator(self.get_logger())
+        self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "simulator", scenario)
         self.held_steps = 0
         self.halt_reason: str | None = None
         self.state_first_sent_wall = 0.0
@@ -185,8 +188,11 @@ class SimulatorNode(Node):
         if stamp_ns != self.state_stamp_ns:
             self.state_first_sent_wall = self.last_sent_wall
         self.state_stamp_ns = stamp_ns
-        self.clock_publisher.publish(Clock(clock=messages.time_message(self.state_stamp_ns)))
+        # The state first: the graph waits for it, and the clock (five readers) would delay it by
+        # its whole write; a node that sees the state before its clock is one step behind, far
+        # inside the future-stamp tolerance.
         self.state_publisher.publish(messages.joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
+        self.clock_publisher.publish(Clock(clock=messages.time_message(self.state_stamp_ns)))
 
     def resend_if_unanswered(self) -> None:
         if self.finished:
@@ -257,6 +263,10 @@ class SimulatorNode(Node):
         stamp_ns = encoding.time_to_nanoseconds(step.time_s)
         metrics = Float64MultiArray(data=metrics_row(sample))
         metrics.layout.dim = [MultiArrayDimension(label=METRICS_LABEL, size=len(metrics.data), stride=len(metrics.data))]
+        last_step = self.step_index >= self.stage.step_count
+        if not last_step:
+            # First: the whole graph waits for this state; the rest is for the recorder.
+            self.publish_state()
         self.metrics_publisher.publish(metrics)
         if step.collisions:
             self.diagnostics_publisher.publish(messages.diagnostics(
@@ -264,14 +274,14 @@ class SimulatorNode(Node):
                 f"links {sorted({event.link for event in step.collisions})} in contact",
                 [(f"link{e.link}_depth_m", f"{e.depth_m:.6f}") for e in step.collisions],
             ))
-        self.publish_scene_markers(stamp_ns)
+        if self.marker_schedule.due(stamp_ns):
+            self.publish_scene_markers(stamp_ns)
         self.report_progress()
-        if self.step_index >= self.stage.step_count:
+        if last_step:
             self.finish()
             return
-        values = [("compute_time_us", f"{(time.perf_counter() - started) * 1e6:.1f}"), ("held_steps", str(self.held_steps)), *self.validator.diagnostic_values()]
-        self.diagnostics_publisher.publish(messages.diagnostics(stamp_ns, "simulator", DiagnosticStatus.OK, "", values))
-        self.publish_state()
+        values = [("held_steps", str(self.held_steps)), *self.validator.diagnostic_values()]
+        self.diagnostics.add(stamp_ns, time.perf_counter() - started, DiagnosticStatus.OK, "", values, self.validator.total)
 
     def report_progress(self) -> None:
         if self.progress_interval_s <= 0.0:
@@ -304,6 +314,7 @@ class SimulatorNode(Node):
 
     def finish(self) -> None:
         self.finished = True
+        self.diagnostics.flush()
         summary = self.metrics.compute_summary(self.halt_reason is None, time.perf_counter() - self.wall_started)
         summary["stepping"] = self.stepping
         summary["resent_states"] = self.resends
