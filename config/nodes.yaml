@@ -15,6 +15,8 @@ planner:
     use_sim_time: true
     camera_timeout_s: 3.0       # wall time to wait for the camera before using its last data
     camera_staleness_s: 0.5     # sim time the last camera data may stand in, then halt (empty plans)
+    marker_period_s: 0.1        # /planner/markers this often in sim time (0: every step)
+    diagnostics_period_s: 1.0   # a /diagnostics status at least this often (at once on any change)
 controller:
   ros__parameters:
     scenario: planar_af
@@ -33,6 +35,7 @@ simulator:
     resend_timeout_s: 2.0
     command_timeout_s: 6.0      # no valid command for this long: halt the arm and end the episode
     required_nodes: [camera_window, planner, controller]
+    marker_period_s: 0.1        # /avoidman/markers this often in sim time (0: every step)
     summary_path: ""
 recorder:
   ros__parameters:

@@ -153,3 +153,89 @@ def test_joint_states_and_trajectories_decode_exactly_as_rclpy(seed):
         assert got.positions == tuple(expected.positions) and got.effort == tuple(expected.effort) and got.velocities == ()
         assert (got.time_from_start.sec, got.time_from_start.nanosec) == (expected.time_from_start.sec, expected.time_from_start.nanosec)
     assert messages.trajectory_offsets_s(view) == messages.trajectory_offsets_s(reference)
+
+
+# Encoders: what the nodes publish as bytes must be exactly the message messages.* builds.
+
+
+def test_encoded_joint_states_and_trajectories_are_the_messages_rclpy_builds():
+    import numpy as np
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    rng = np.random.default_rng(3)
+    names = [f"joint{i}" for i in range(7)]
+    q, v = rng.uniform(-3, 3, 7), rng.uniform(-1, 1, 7)
+    for position, velocity in ((q, v), (None, v), (q, None)):
+        encoded = deserialize_message(messages.serialized_joint_state(1_234_567_890_123, names, position, velocity), JointState)
+        assert encoded == messages.joint_state(1_234_567_890_123, names, position, velocity)
+    offsets = [0.6, 1.2, 1.7999999999]
+    configurations = list(rng.uniform(-3, 3, (3, 7)))
+    for count in (0, 1, 3):
+        encoded = deserialize_message(messages.serialized_joint_trajectory(42, names, offsets[:count], configurations[:count]), JointTrajectory)
+        assert encoded == messages.joint_trajectory(42, names, offsets[:count], configurations[:count])
+
+
+def test_encoded_target_paths_are_the_messages_rclpy_builds():
+    scenario = load_scenario("pa10_curve")
+    targets = [scenario.trajectory.compute_target(t) for t in (0.5, 1.1, 1.7, 2.3)]
+    for future in (targets[1:], [targets[1], None, targets[3]], [None, None, None]):
+        stamps = [1_100_000_000, 1_700_000_000, 2_300_000_000]
+        encoded = deserialize_message(messages.serialized_target_path(500_000_000, targets[0], stamps, future), Path)
+        assert encoded == messages.target_path(500_000_000, targets[0], stamps, future)
+
+
+def test_restamped_markers_are_the_markers_encoded_at_the_new_stamp():
+    scenario = load_scenario("planar_af")
+    primitives = scenario.world.compute_obstacles(0.0)
+    template = messages.RestampedMarkers(messages.obstacle_markers(30_000_000, primitives))
+    data = template.at(0)
+    assert cdr.trimmed_marker_array(data) == data  # nothing after the last field
+    for stamp in (0, 60_000_000, 49_980_000_000, 2**31 * 1_000_000_000 - 1):
+        # (through one round trip: the built message's float32 colours are still Python floats)
+        expected = deserialize_message(serialize_message(messages.obstacle_markers(stamp, primitives)), MarkerArray)
+        assert deserialize_message(template.at(stamp), MarkerArray) == expected
+
+
+def test_encoded_clock_and_vectors_are_the_messages_rclpy_builds():
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    for stamp in (0, 30_000_000, 49_980_000_001):
+        assert deserialize_message(cdr.encode_clock(stamp), Clock) == Clock(clock=messages.time_message(stamp))
+    for values in ([], [1.5], [0.1, -2.0, float("inf"), 1e-300]):
+        expected = Float64MultiArray(data=values)
+        expected.layout.dim = [MultiArrayDimension(label="time_s,amsip", size=len(values), stride=len(values))]
+        assert deserialize_message(cdr.encode_vector("time_s,amsip", values), Float64MultiArray) == expected
+
+
+def test_moved_markers_are_the_markers_built_at_the_new_stamp_and_position():
+    from geometry_msgs.msg import Point
+
+    marker = Marker(header=messages.header(0), ns="camera_window", id=0, type=Marker.CUBE, action=Marker.ADD)
+    marker.pose.position = Point(x=0.1, y=0.2, z=0.3)
+    marker.pose.orientation.w = 1.0
+    template = messages.RestampedMarkers(MarkerArray(markers=[marker]))
+    moved = deserialize_message(template.at(90_000_000, [(1.5, -2.25, 1e-9)]), MarkerArray)
+    marker.header = messages.header(90_000_000)
+    marker.pose.position = Point(x=1.5, y=-2.25, z=1e-9)
+    assert moved == MarkerArray(markers=[marker])
+
+
+def test_repeated_marker_arrays_are_recognised_only_when_equal_but_for_their_stamps():
+    scenario = load_scenario("planar_af")
+    primitives = scenario.world.compute_obstacles(0.0)
+    template = messages.RestampedMarkers(messages.obstacle_markers(0, primitives))
+    repeated = cdr.RepeatedMarkerArrays()
+    assert repeated.recall(template.at(30_000_000)) is None  # nothing kept yet
+    repeated.keep(template.at(30_000_000), "primitives")
+    assert repeated.recall(template.at(60_000_000)) == (60_000_000, "primitives")
+    # Another obstacle (a moved box), the same obstacles without one, or markers with different
+    # stamps are not the kept array.
+    moved = list(primitives)
+    moved[0] = type(moved[0])(moved[0].center_m + [1e-12, 0.0, 0.0], moved[0].half_extents_m, moved[0].rotation)
+    assert repeated.recall(serialize_message(messages.obstacle_markers(60_000_000, moved))) is None
+    assert repeated.recall(serialize_message(messages.obstacle_markers(60_000_000, primitives[:-1]))) is None
+    mixed = messages.obstacle_markers(60_000_000, primitives)
+    mixed.markers[-1].header = messages.header(90_000_000)
+    assert repeated.recall(serialize_message(mixed)) is None

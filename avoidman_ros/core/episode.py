@@ -353,10 +353,20 @@ class SimulationStage:
         same world at the same state, so the clearances are computed once (by the monitor) and
         the simulator records its collisions from them: the same numbers as its own check.
         """
+        return self.measure(self.integrate(command))
+
+    def integrate(self, command: np.ndarray) -> StepResult:
+        """Step 4 alone: the arm's new state (its contacts are checked by :meth:`measure`).
+
+        The simulator node publishes this state before it measures it: the graph waits for the
+        state, not for the metrics. :meth:`step` is ``measure(integrate(command))``.
+        """
+        return self.simulator.step(command, check_contacts=not self._shares_contacts)
+
+    def measure(self, step: StepResult) -> tuple[StepResult, StepSample]:
+        """Step 5: the truth sample of the state :meth:`integrate` returned, and its contacts."""
         if not self._shares_contacts:
-            step = self.simulator.step(command)
             return step, self.monitor.compute_sample(step)
-        step = self.simulator.step(command, check_contacts=False)
         sample, clearances = self.monitor.compute_sample_and_clearances(step)
         if clearances.link_indices != self.simulator.link_indices:  # another link set: the simulator's own check
             collisions, min_clearance = self.simulator.compute_contacts(step.q, step.time_s)

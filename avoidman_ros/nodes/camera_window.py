@@ -59,8 +59,9 @@ class CameraWindowNode(Node):
         self.validator = validation.MessageValidator(self.get_logger())
         self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "camera_window", scenario)
         self._last_stamp_ns: int | None = None
-        self._cached: tuple[Path, MarkerArray, MarkerArray] | None = None
-        self._obstacles_template: tuple[tuple, MarkerArray] | None = None
+        self._cached: tuple[bytes, bytes, bytes] | None = None
+        self._obstacles_template: tuple[tuple, messages.RestampedMarkers] | None = None
+        self._window_template: messages.RestampedMarkers | None = None
 
     def on_joint_state(self, message: JointState) -> None:
         if not self.readiness.announced:
@@ -80,7 +81,7 @@ class CameraWindowNode(Node):
         measurement = self.stage.compute(time_s, q)
         current = encoding.round_trip_target(self.settings.scenario.trajectory.compute_target(time_s))
         future_ns = [encoding.time_to_nanoseconds(t) for t in measurement.future_times_s]
-        path = messages.target_path(stamp_ns, current, future_ns, measurement.future_targets)
+        path = messages.serialized_target_path(stamp_ns, current, future_ns, measurement.future_targets)
         obstacles = self._obstacle_markers(stamp_ns, measurement.seen_obstacles)
         # The planner and the controller wait for these two; the window is for the recorder.
         self.targets_publisher.publish(path)
@@ -91,17 +92,21 @@ class CameraWindowNode(Node):
         self.window_publisher.publish(window)
         self._publish_diagnostics(stamp_ns, time.perf_counter() - started, measurement.visible_count, len(measurement.seen_obstacles))
 
-    def _obstacle_markers(self, stamp_ns: int, seen: tuple) -> MarkerArray:
+    def _obstacle_markers(self, stamp_ns: int, seen: tuple) -> bytes:
         # The same primitives as the last measurement (the world and the camera memoise them):
-        # a fresh array of the same markers under the new stamp, without re-encoding them.
+        # the same serialized markers under the new stamp, without encoding them again.
         previous = self._obstacles_template
-        if previous is not None and len(previous[0]) == len(seen) and all(a is b for a, b in zip(previous[0], seen)):
-            return messages.restamped_marker_array(previous[1], stamp_ns)
-        markers = messages.obstacle_markers(stamp_ns, seen)
-        self._obstacles_template = (tuple(seen), markers)
-        return markers
+        if previous is None or len(previous[0]) != len(seen) or any(a is not b for a, b in zip(previous[0], seen)):
+            previous = self._obstacles_template = (tuple(seen), messages.RestampedMarkers(messages.obstacle_markers(stamp_ns, seen)))
+        return previous[1].at(stamp_ns)
 
-    def _window_markers(self, stamp_ns: int, center: np.ndarray) -> MarkerArray:
+    def _window_markers(self, stamp_ns: int, center: np.ndarray) -> bytes:
+        # Only the stamp and the centre change from step to step.
+        if self._window_template is None:
+            self._window_template = messages.RestampedMarkers(self._build_window_markers(stamp_ns, center))
+        return self._window_template.at(stamp_ns, [center])
+
+    def _build_window_markers(self, stamp_ns: int, center: np.ndarray) -> MarkerArray:
         camera = self.stage.camera
         marker = Marker(header=messages.header(stamp_ns), ns="camera_window", id=0, action=Marker.ADD)
         marker.pose.position = Point(x=float(center[0]), y=float(center[1]), z=float(center[2]))

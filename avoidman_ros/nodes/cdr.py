@@ -1,4 +1,4 @@
-"""Received messages decoded straight from their CDR bytes (what a raw subscription gets).
+"""Messages decoded straight from their CDR bytes (what a raw subscription gets), and encoded.
 
 rclpy turns a received ``visualization_msgs/MarkerArray`` into Python objects through every
 field's generated constructor — texture, mesh file, UV coordinates and colours included — which
@@ -20,6 +20,7 @@ deserialisation, so the result never depends on which decoder ran.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from rclpy.serialization import deserialize_message
@@ -340,3 +341,185 @@ def subscribe(node: Any, message_type: Any, topic: str, callback: Any, qos: Any)
     """``node.create_subscription`` taking serialized messages, decoded here for ``callback``."""
     decode = decoder_for(message_type)
     return node.create_subscription(message_type, topic, lambda data: callback(decode(data)), qos, raw=True)
+
+
+# Encoding -----------------------------------------------------------------------------------
+# The nodes' hot messages are written here as bytes and published serialized (rclpy's
+# ``publish(bytes)``): rclpy would otherwise build the Python message, convert it to C and
+# serialise it, 60 µs for the camera's target path alone. Same layout as the decoders; tests
+# check every encoding against rclpy's deserialisation.
+
+
+class _Writer:
+    """Sequential writes of a little-endian classic CDR payload."""
+
+    __slots__ = ("data",)
+
+    def __init__(self) -> None:
+        self.data = bytearray(CDR_LE + b"\x00\x00")
+
+    def align(self, size: int) -> None:
+        self.data += bytes(-(len(self.data) - 4) % size)
+
+    def uint32(self, value: int) -> None:
+        self.align(4)
+        self.data += _UINT32.pack(value)
+
+    def stamp(self, time_ns: int) -> None:
+        self.align(4)
+        self.data += _INT32_PAIR.pack(time_ns // 1_000_000_000, time_ns % 1_000_000_000)
+
+    def string(self, text: str) -> None:
+        encoded = text.encode("utf-8")
+        self.uint32(len(encoded) + 1)
+        self.data += encoded + b"\x00"
+
+    def header(self, time_ns: int, frame_id: str) -> None:
+        self.stamp(time_ns)
+        self.string(frame_id)
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.uint32(len(texts))
+        for text in texts:
+            self.string(text)
+
+    def doubles(self, values: Sequence[float]) -> None:
+        self.align(8)
+        self.data += struct.pack(f"<{len(values)}d", *values)
+
+    def double_sequence(self, values: Sequence[float]) -> None:
+        self.uint32(len(values))
+        if len(values):
+            self.doubles(values)
+
+
+def encode_joint_state(time_ns: int, names: Sequence[str], position: Sequence[float] | None, velocity: Sequence[float] | None) -> bytes:
+    """sensor_msgs/JointState (empty frame id, no effort), as :func:`messages.joint_state` builds it."""
+    writer = _Writer()
+    writer.header(time_ns, "")
+    writer.strings(names)
+    writer.double_sequence(() if position is None else [float(v) for v in position])
+    writer.double_sequence(() if velocity is None else [float(v) for v in velocity])
+    writer.double_sequence(())
+    return bytes(writer.data)
+
+
+def encode_joint_trajectory(time_ns: int, frame_id: str, names: Sequence[str], offsets_ns: Sequence[int], configurations: Sequence[Sequence[float]]) -> bytes:
+    """trajectory_msgs/JointTrajectory: one point per configuration, positions and time_from_start only."""
+    writer = _Writer()
+    writer.header(time_ns, frame_id)
+    writer.strings(names)
+    writer.uint32(len(configurations))
+    for offset_ns, configuration in zip(offsets_ns, configurations, strict=True):
+        writer.double_sequence([float(v) for v in configuration])
+        for _ in range(3):  # velocities, accelerations, effort
+            writer.double_sequence(())
+        writer.stamp(int(offset_ns))
+    return bytes(writer.data)
+
+
+def encode_path(time_ns: int, frame_id: str, poses: Sequence[tuple[int, Sequence[float]]]) -> bytes:
+    """nav_msgs/Path of (stamp ns, (x, y, z, qx, qy, qz, qw)) poses, every pose in ``frame_id``."""
+    writer = _Writer()
+    writer.header(time_ns, frame_id)
+    writer.uint32(len(poses))
+    for stamp_ns, pose in poses:
+        writer.header(int(stamp_ns), frame_id)
+        writer.doubles([float(v) for v in pose])
+    return bytes(writer.data)
+
+
+def trimmed_marker_array(data: bytes) -> bytes:
+    """A serialized MarkerArray without what follows its last field.
+
+    rclpy's ``serialize_message`` can return a buffer longer than the message, its tail
+    uninitialised memory (12 bytes of it after a JointTrajectory, measured): a message kept and
+    re-published as bytes must not carry that.
+    """
+    reader = _Reader(data)
+    for _ in range(reader.uint32()):
+        _decode_marker(reader)
+    return bytes(data[:4 + reader.offset])
+
+
+def marker_offsets(data: bytes) -> list[tuple[int, int]]:
+    """Byte offsets in a serialized MarkerArray of every marker's header stamp and pose position."""
+    reader = _Reader(data)
+    offsets = []
+    for _ in range(reader.uint32()):
+        reader.align(4)
+        stamp = 4 + reader.offset
+        reader.stamp()
+        reader.string()  # frame_id
+        reader.string()  # ns
+        reader.skip(12, 4)  # id, type, action
+        reader.align(8)
+        offsets.append((stamp, 4 + reader.offset))
+        reader.offset = stamp - 4
+        _decode_marker(reader)
+    return offsets
+
+
+def patch_markers(data: bytes, offsets: Sequence[tuple[int, int]], time_ns: int, positions: Sequence[Sequence[float]] | None = None) -> bytes:
+    """``data`` with every marker's stamp set to ``time_ns`` (and position i to ``positions[i]``)."""
+    copy = bytearray(data)
+    for index, (stamp, pose) in enumerate(offsets):
+        _INT32_PAIR.pack_into(copy, stamp, time_ns // 1_000_000_000, time_ns % 1_000_000_000)
+        if positions is not None:
+            _THREE_DOUBLES.pack_into(copy, pose, *(float(v) for v in positions[index]))
+    return bytes(copy)
+
+
+def encode_clock(time_ns: int) -> bytes:
+    """rosgraph_msgs/Clock."""
+    writer = _Writer()
+    writer.stamp(time_ns)
+    return bytes(writer.data)
+
+
+def encode_vector(label: str, values: Sequence[float]) -> bytes:
+    """std_msgs/Float64MultiArray of one dimension ``label`` (size = stride = len(values), offset 0)."""
+    writer = _Writer()
+    writer.uint32(1)  # layout.dim: one MultiArrayDimension
+    writer.string(label)
+    writer.uint32(len(values))
+    writer.uint32(len(values))
+    writer.uint32(0)  # layout.data_offset
+    writer.double_sequence([float(v) for v in values])
+    return bytes(writer.data)
+
+
+class RepeatedMarkerArrays:
+    """Recognises a serialized MarkerArray equal to the last one kept, but for its stamps.
+
+    The camera re-sends the same encoded obstacles under each new stamp (messages.RestampedMarkers),
+    so a receiver can reuse what it derived from the last array (validation, primitives) instead of
+    decoding again: an array is the same when copying its first stamp into the kept bytes, at
+    every marker's stamp offset, gives exactly its bytes.
+    """
+
+    def __init__(self) -> None:
+        self._data: bytes | None = None
+        self._offsets: list[tuple[int, int]] = []
+        self._result: Any = None
+
+    def recall(self, data: bytes) -> tuple[int, Any] | None:
+        """(stamp ns, the kept result) if ``data`` is the kept array under another stamp, else None."""
+        if self._data is None or len(data) != len(self._data):
+            return None
+        sec, nanosec = _INT32_PAIR.unpack_from(data, self._offsets[0][0])
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        if patch_markers(self._data, self._offsets, stamp_ns) != data:
+            return None
+        return stamp_ns, self._result
+
+    def keep(self, data: bytes, result: Any) -> None:
+        """Keep ``data`` (a little-endian CDR MarkerArray with at least one marker) and its result."""
+        try:
+            offsets = marker_offsets(data)
+        except (ValueError, struct.error, UnicodeDecodeError, IndexError):
+            offsets = []
+        if offsets:
+            self._data, self._offsets, self._result = bytes(data), offsets, result
+        else:
+            self._data = None

@@ -78,6 +78,7 @@ class ControllerNode(Node):
         # The local min-norm controller (l = 0) needs nothing from the planner or the camera.
         self.fallback = make_controller("local", self.robot, self.parameters)
         self.validator = validation.MessageValidator(self.get_logger())
+        self._obstacles = graph.ObstacleInput(self.validator, self._stamp_problem, self._accept_obstacles)
         self.command_publisher = self.create_publisher(JointState, graph.JOINT_COMMAND, graph.COMMAND_QOS)
         self.predictions_publisher = self.create_publisher(JointTrajectory, graph.CONTROLLER_PREDICTIONS, graph.COMMAND_QOS)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
@@ -86,7 +87,7 @@ class ControllerNode(Node):
         cdr.subscribe(self, JointTrajectory, graph.PLANNER_IMAGINARY, self.on_plan, graph.COMMAND_QOS)
         cdr.subscribe(self, Path, graph.CAMERA_TARGETS, self.on_camera_targets, graph.SENSOR_QOS)
         if self.uses_obstacles:
-            cdr.subscribe(self, MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
+            self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, self._obstacles.on_data, graph.SENSOR_QOS, raw=True)
         self.readiness = graph.Readiness(
             self,
             {
@@ -136,11 +137,7 @@ class ControllerNode(Node):
         self._inputs.put("plan", stamp_ns, message)
         self._try_command()
 
-    def on_obstacles(self, message: MarkerArray) -> None:
-        stamp_ns = messages.marker_array_stamp_ns(message)
-        problem, primitives = validation.check_obstacle_markers(message)
-        if not self.validator.accept(graph.CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
-            return
+    def _accept_obstacles(self, stamp_ns: int, primitives: tuple) -> None:
         self._note_camera(stamp_ns)
         if self.answer_at_once:
             self._last_obstacles = primitives
@@ -208,7 +205,7 @@ class ControllerNode(Node):
         if camera_age_ns > self._camera_staleness_ns:
             # Without the camera the obstacles may have moved or new ones appeared: hold the arm.
             active, level, text = "halted", DiagnosticStatus.ERROR, f"halted: no camera data for {camera_age_s:.3f} s (limit {self.camera_staleness_s} s)"
-            outgoing = [(self.command_publisher, messages.joint_state(stamp_ns, names, None, np.zeros(self.robot.nq)))]
+            outgoing = [(self.command_publisher, messages.serialized_joint_state(stamp_ns, names, None, np.zeros(self.robot.nq)))]
         else:
             plan, controller = None, None
             active, level, text = self.settings.mode, DiagnosticStatus.OK, ""
@@ -225,10 +222,10 @@ class ControllerNode(Node):
                 level, text = DiagnosticStatus.WARN, f"camera obstacles lost: last ones ({camera_age_s:.3f} s old)"
             output = self.stage.compute(time_s, q, plan, self._last_obstacles, controller)
             speed_scaled = bool(output.speed_scaled)
-            outgoing = [(self.command_publisher, messages.joint_state(stamp_ns, names, None, output.joint_velocity))]
+            outgoing = [(self.command_publisher, messages.serialized_joint_state(stamp_ns, names, None, output.joint_velocity))]
             if output.predictions is not None:
                 offsets = self.parameters.preview_time_s * np.arange(1, len(output.predictions) + 1)
-                outgoing.append((self.predictions_publisher, messages.joint_trajectory(stamp_ns, names, offsets, output.predictions)))
+                outgoing.append((self.predictions_publisher, messages.serialized_joint_trajectory(stamp_ns, names, offsets, output.predictions)))
         if active != self._active_mode:
             self.get_logger().warning(f"t = {time_s:.3f} s: {self._active_mode} -> {active}" + (f" ({text})" if text else ""))
             self._active_mode = active

@@ -30,12 +30,13 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from avoidman_ros.core import encoding
 from avoidman_ros.core.configuration import MAXIMUM_SEED, ConfigurationError, load_yaml_mapping
 from avoidman_ros.core.episode import warm_up_kernels
 from avoidman_ros.core.scenario import Scenario, load_scenario
-from avoidman_ros.nodes import messages
+from avoidman_ros.nodes import cdr, messages, validation
 
 # Topic names (README "Topics" documents each with type, QoS, publisher and subscribers).
 CLOCK = "/clock"
@@ -194,6 +195,41 @@ class DiagnosticsWindow:
         ]
         self._stamps_ns, self._compute_us = [], []
         self._publisher.publish(messages.diagnostics(stamp_ns, self._name, level, text, [*window, *values]))
+
+
+class ObstacleInput:
+    """The camera's obstacles into a node: checked, decoded, and handed on with their stamp.
+
+    The camera re-sends the same encoded obstacles under each new stamp, so an array equal to
+    the last accepted one but for its stamps reuses its primitives
+    (:class:`~avoidman_ros.nodes.cdr.RepeatedMarkerArrays`); any other is decoded and validated.
+
+    Args:
+        validator: The node's validator (counts and logs rejections).
+        stamp_problem: The node's stamp check (stale or future stamps).
+        accept: Called as ``accept(stamp_ns, primitives)`` for every accepted array.
+    """
+
+    def __init__(self, validator: Any, stamp_problem: Callable[[int], Any], accept: Callable[[int, tuple], None]) -> None:
+        self._validator = validator
+        self._stamp_problem = stamp_problem
+        self._accept = accept
+        self._repeated = cdr.RepeatedMarkerArrays()
+
+    def on_data(self, data: bytes) -> None:
+        """A raw subscription's callback: one serialized visualization_msgs/MarkerArray."""
+        remembered = self._repeated.recall(data)
+        if remembered is not None:
+            stamp_ns, primitives = remembered
+            problem = None
+        else:
+            message = cdr.decode_marker_array(data, MarkerArray)
+            stamp_ns = messages.marker_array_stamp_ns(message)
+            problem, primitives = validation.check_obstacle_markers(message)
+            if problem is None:
+                self._repeated.keep(data, primitives)
+        if self._validator.accept(CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
+            self._accept(stamp_ns, primitives)
 
 
 class NodeConfigurationError(ValueError):

@@ -6,7 +6,6 @@ quaternions of :mod:`avoidman_ros.core.encoding`, which the in-process runner al
 
 from __future__ import annotations
 
-import copy as copy_module
 from collections.abc import Sequence
 
 import numpy as np
@@ -17,11 +16,13 @@ from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from rclpy.serialization import serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from avoidman_ros.core import encoding
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.robot import HandTarget
+from avoidman_ros.nodes import cdr
 
 #: Frame of every pose: the robot base.
 WORLD_FRAME = "world"
@@ -156,21 +157,6 @@ def obstacle_markers(time_ns: int, primitives: Sequence[Primitive], namespace_pr
     return MarkerArray(markers=markers)
 
 
-def restamped_marker_array(template: MarkerArray, time_ns: int) -> MarkerArray:
-    """A new MarkerArray with ``template``'s markers, each copied under the stamp ``time_ns``.
-
-    Copies, not the template's own markers: a message handed to ``publish`` (or cached for a
-    re-send) must not change afterwards.
-    """
-    stamp = time_message(time_ns)
-    markers = []
-    for marker in template.markers:
-        copy = copy_module.copy(marker)
-        copy.header = Header(stamp=stamp, frame_id=marker.header.frame_id)
-        markers.append(copy)
-    return MarkerArray(markers=markers)
-
-
 def marker_array_stamp_ns(message: MarkerArray) -> int:
     """Stamp of an obstacles message: its first marker's (-1 for an empty array)."""
     return time_nanoseconds(message.markers[0].header.stamp) if message.markers else -1
@@ -213,3 +199,40 @@ def joint_trajectory(
 def trajectory_offsets_s(message: JointTrajectory) -> list[float]:
     """time_from_start of every point, s."""
     return [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in message.points]
+
+
+# Serialized (published as bytes: see nodes/cdr.py) --------------------------------------------
+
+
+def serialized_joint_state(time_ns: int, names: Sequence[str], position: np.ndarray | None, velocity: np.ndarray | None) -> bytes:
+    """The CDR bytes of :func:`joint_state`."""
+    return cdr.encode_joint_state(time_ns, names, position, velocity)
+
+
+def serialized_joint_trajectory(time_ns: int, names: Sequence[str], offsets_s: Sequence[float], configurations: Sequence[np.ndarray]) -> bytes:
+    """The CDR bytes of :func:`joint_trajectory`."""
+    offsets_ns = [encoding.time_to_nanoseconds(float(offset)) for offset in offsets_s]
+    return cdr.encode_joint_trajectory(time_ns, WORLD_FRAME, names, offsets_ns, configurations)
+
+
+def serialized_target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int], future: Sequence[HandTarget | None]) -> bytes:
+    """The CDR bytes of :func:`target_path`."""
+    poses = []
+    for stamp_ns, target in ((time_ns, current), *zip(future_times_ns, future)):
+        if target is not None:
+            position, quaternion = encoding.encode_target(target)
+            poses.append((int(stamp_ns), (*position, *quaternion)))
+    return cdr.encode_path(time_ns, WORLD_FRAME, poses)
+
+
+class RestampedMarkers:
+    """One serialized MarkerArray re-published under new stamps (and marker positions)."""
+
+    def __init__(self, message: MarkerArray) -> None:
+        data = cdr.trimmed_marker_array(serialize_message(message))
+        self._offsets = cdr.marker_offsets(data)
+        self._data = data
+
+    def at(self, time_ns: int, positions_m: Sequence[Sequence[float]] | None = None) -> bytes:
+        """The array's CDR bytes with every stamp set to ``time_ns`` (and marker i at ``positions_m[i]``)."""
+        return cdr.patch_markers(self._data, self._offsets, time_ns, positions_m)

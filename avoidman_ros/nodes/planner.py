@@ -32,7 +32,7 @@ from nav_msgs.msg import Path  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension  # noqa: E402
+from std_msgs.msg import ColorRGBA, Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
@@ -66,7 +66,7 @@ class PlannerNode(Node):
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.COMMAND_QOS)
         cdr.subscribe(self, JointState, graph.JOINT_STATES, self.on_joint_state, graph.SENSOR_QOS)
         cdr.subscribe(self, Path, graph.CAMERA_TARGETS, self.on_targets, graph.SENSOR_QOS)
-        cdr.subscribe(self, MarkerArray, graph.CAMERA_OBSTACLES, self.on_obstacles, graph.SENSOR_QOS)
+        self.create_subscription(MarkerArray, graph.CAMERA_OBSTACLES, lambda data: self._obstacles.on_data(data), graph.SENSOR_QOS, raw=True)
         self.readiness = graph.Readiness(
             self,
             {
@@ -78,6 +78,7 @@ class PlannerNode(Node):
             },
         )
         self.validator = validation.MessageValidator(self.get_logger())
+        self._obstacles = graph.ObstacleInput(self.validator, self._stamp_problem, self._accept_obstacles)
         self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "planner", scenario)
         self._inputs = graph.StampedInputs(("state", "targets", "obstacles"), wait_timeout_s=self.camera_timeout_s)
         self._last_stamp_ns: int | None = None
@@ -107,11 +108,7 @@ class PlannerNode(Node):
         self._inputs.put("targets", stamp_ns, message)
         self._try_plan()
 
-    def on_obstacles(self, message: MarkerArray) -> None:
-        stamp_ns = messages.marker_array_stamp_ns(message)
-        problem, primitives = validation.check_obstacle_markers(message)
-        if not self.validator.accept(graph.CAMERA_OBSTACLES, problem or self._stamp_problem(stamp_ns)):
-            return
+    def _accept_obstacles(self, stamp_ns: int, primitives: tuple) -> None:
         self._inputs.put("obstacles", stamp_ns, primitives)
         self._try_plan()
 
@@ -154,30 +151,37 @@ class PlannerNode(Node):
         if (level == DiagnosticStatus.ERROR) != self._halted:
             self._halted = level == DiagnosticStatus.ERROR
             self.get_logger().warning(f"t = {time_s:.3f} s: " + (text if self._halted else "camera back: planning again"))
-        outgoing = self._messages(stamp_ns, time_s, plan)
+        # The plan first, on its own: the controller waits for it; the rest is for the recorder.
+        outgoing = [(self.plan_publisher, self._plan_message(stamp_ns, time_s, plan))]
+        self.plan_publisher.publish(outgoing[0][1])
+        if plan is not None:
+            outgoing += self._recorded_messages(stamp_ns, time_s, plan)
+            for publisher, message in outgoing[1:]:
+                publisher.publish(message)
         self._last_stamp_ns, self._cached = stamp_ns, outgoing
-        for publisher, message in outgoing:
-            publisher.publish(message)
         self._publish_diagnostics(stamp_ns, time.perf_counter() - started, plan, level, text, camera_age_s)
 
-    def _messages(self, stamp_ns: int, time_s: float, plan) -> list[tuple]:
+    def _plan_message(self, stamp_ns: int, time_s: float, plan) -> bytes:
         names = self.robot.joint_names
         if plan is None:
-            return [(self.plan_publisher, messages.joint_trajectory(stamp_ns, names, [], []))]
+            return messages.serialized_joint_trajectory(stamp_ns, names, [], [])
+        valid = [i for i in range(len(plan.valid)) if plan.valid[i]]
+        return messages.serialized_joint_trajectory(
+            stamp_ns, names, [float(plan.future_times_s[i] - time_s) for i in valid], [plan.configurations[i] for i in valid]
+        )
+
+    def _recorded_messages(self, stamp_ns: int, time_s: float, plan) -> list[tuple]:
+        names = self.robot.joint_names
         offsets = [float(t - time_s) for t in plan.future_times_s]
-        valid = [i for i in range(len(offsets)) if plan.valid[i]]
-        imaginary = messages.joint_trajectory(stamp_ns, names, [offsets[i] for i in valid], [plan.configurations[i] for i in valid])
         peak_offsets, peak_configurations = [], []
         for i, peaks in enumerate(plan.peaks):
             for peak in peaks:
                 if peak.configuration is not None:
                     peak_offsets.append(offsets[i])
                     peak_configurations.append(peak.configuration)
-        peaks = messages.joint_trajectory(stamp_ns, names, peak_offsets, peak_configurations)
-        amsip = Float64MultiArray(data=[float(v) for v in plan.amsip])
-        amsip.layout.dim = [MultiArrayDimension(label="preview", size=len(plan.amsip), stride=len(plan.amsip))]
+        peaks = messages.serialized_joint_trajectory(stamp_ns, names, peak_offsets, peak_configurations)
+        amsip = cdr.encode_vector("preview", plan.amsip)
         return [
-            (self.plan_publisher, imaginary),
             (self.peaks_publisher, peaks),
             (self.amsip_publisher, amsip),
             *([(self.markers_publisher, self._arm_markers(stamp_ns, plan))] if self.marker_schedule.due(stamp_ns) else []),

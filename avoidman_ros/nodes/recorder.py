@@ -329,6 +329,10 @@ class RecorderNode(Node):
     def take_pending(self, max_rounds: int = 16) -> int:
         """Write every message already queued on any recorded topic, without the executor.
 
+        The batch is written in order of DDS receive time, as the executor would have taken it
+        one message at a time: the file stays in log-time order, so a crash cuts every topic at
+        the same time (within one step in lockstep).
+
         Args:
             max_rounds: Passes over the subscriptions at most (bounds the time away from the
                 executor, hence the reaction to a stop request, under a flood).
@@ -336,18 +340,20 @@ class RecorderNode(Node):
         Returns:
             Messages written.
         """
-        taken = 0
+        batch: list[tuple[int, str, bytes, dict[str, Any]]] = []
         for _ in range(max_rounds):
-            taken_this_round = 0
+            size = len(batch)
             for topic, subscription in self._subscriptions_by_topic.items():
                 with subscription.handle:
                     while (message_and_info := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                        self._write(topic, *message_and_info)
-                        taken_this_round += 1
-            taken += taken_this_round
-            if taken_this_round == 0:
+                        data, info = message_and_info
+                        batch.append((info.get("received_timestamp") or time.time_ns(), topic, data, info))
+            if len(batch) == size:
                 break
-        return taken
+        batch.sort(key=lambda item: item[0])
+        for _, topic, data, info in batch:
+            self._write(topic, data, info)
+        return len(batch)
 
     def _flush(self) -> None:
         if not self._writer.closed:

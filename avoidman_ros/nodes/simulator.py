@@ -48,7 +48,7 @@ from rclpy.clock import Clock as RosClock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension, String  # noqa: E402
+from std_msgs.msg import ColorRGBA, Float64MultiArray, String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
@@ -191,8 +191,8 @@ class SimulatorNode(Node):
         # The state first: the graph waits for it, and the clock (five readers) would delay it by
         # its whole write; a node that sees the state before its clock is one step behind, far
         # inside the future-stamp tolerance.
-        self.state_publisher.publish(messages.joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
-        self.clock_publisher.publish(Clock(clock=messages.time_message(self.state_stamp_ns)))
+        self.state_publisher.publish(messages.serialized_joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
+        self.clock_publisher.publish(cdr.encode_clock(self.state_stamp_ns))
 
     def resend_if_unanswered(self) -> None:
         if self.finished:
@@ -257,16 +257,16 @@ class SimulatorNode(Node):
 
     def advance(self, command: np.ndarray) -> None:
         started = time.perf_counter()
-        step, sample = self.stage.step(command)
-        self.metrics.add(sample)
+        step = self.stage.integrate(command)
         self.step_index += 1
-        stamp_ns = encoding.time_to_nanoseconds(step.time_s)
-        metrics = Float64MultiArray(data=metrics_row(sample))
-        metrics.layout.dim = [MultiArrayDimension(label=METRICS_LABEL, size=len(metrics.data), stride=len(metrics.data))]
         last_step = self.step_index >= self.stage.step_count
         if not last_step:
-            # First: the whole graph waits for this state; the rest is for the recorder.
+            # First: the whole graph waits for this state; its truth sample is for the recorder.
             self.publish_state()
+        step, sample = self.stage.measure(step)
+        self.metrics.add(sample)
+        stamp_ns = encoding.time_to_nanoseconds(step.time_s)
+        metrics = cdr.encode_vector(METRICS_LABEL, metrics_row(sample))
         self.metrics_publisher.publish(metrics)
         if step.collisions:
             self.diagnostics_publisher.publish(messages.diagnostics(
