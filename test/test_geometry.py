@@ -557,6 +557,11 @@ def test_obstacle_set_matches_individual_primitives():
         sd, gradient = primitive.compute_signed_distance_and_gradient(starts)
         np.testing.assert_allclose(sd_points[..., k], sd, atol=TIGHT)
         np.testing.assert_allclose(grad_points[..., k, :], gradient, atol=TIGHT)
+    # The set-level numpy reference (every type's own kernel, grouped) gives the same pairs.
+    reference = obstacles.compute_segment_distances_reference(starts, ends)
+    np.testing.assert_allclose(result.signed_distance_m, reference.signed_distance_m, atol=TIGHT)
+    np.testing.assert_allclose(result.segment_fraction, reference.segment_fraction, atol=TIGHT)
+    np.testing.assert_allclose(result.segment_point_m, reference.segment_point_m, atol=TIGHT)
 
 
 def test_batched_equals_one_at_a_time_and_broadcasts():
