@@ -363,15 +363,13 @@ def test_amsip_map_is_the_truth_amsip_with_the_runs_configurations_marked(runs, 
 
 def cut_in_the_last_chunk(source: Path, target: Path) -> None:
     """A crashed recorder: the file ends halfway through its last chunk (no summary, no footer)."""
+    # The short run's bag is one or two chunks (512 KiB, or closed by the recorder's 5 s flush,
+    # which may fall before the first step): the same messages as a recorder closing 64 KiB chunks.
+    rechunked = target.with_name("rechunked.mcap")
+    recover_bag(source, rechunked, chunk_size=64 * 1024)
+    source = rechunked
     with open(source, "rb") as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
-    if len(chunks) < 2:
-        # The short run fits one 512 KiB chunk: the same messages as a recorder closing 64 KiB chunks.
-        rechunked = target.with_name("rechunked.mcap")
-        recover_bag(source, rechunked, chunk_size=64 * 1024)
-        source = rechunked
-        with open(source, "rb") as stream:
-            chunks = make_reader(stream).get_summary().chunk_indexes
     last = max(chunks, key=lambda chunk: chunk.chunk_start_offset)
     assert len(chunks) >= 2
     data = source.read_bytes()
