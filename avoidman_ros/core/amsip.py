@@ -64,6 +64,17 @@ class AmsipBatch:
     clearances: LinkClearances
 
 
+
+def cap_contacts(amsip: np.ndarray, contact: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
+    """S capped at −(1 + Σ depth/1 m) where a link touches (the module docstring's contact cap).
+
+    Args:
+        amsip: E + U of each configuration.
+        contact: True where the minimum clearance is ≤ 0.
+        depth_m: Sum of the penetration depths of every (link, primitive) pair, m.
+    """
+    return np.where(contact, np.minimum(amsip, -(1.0 + depth_m)), amsip)
+
 class AmsipEvaluator:
     """Evaluates AMSIP of configurations of one robot among obstacles.
 
@@ -222,8 +233,7 @@ class AmsipEvaluator:
             recompose = True
         if recompose:  # the reference's composition, in numpy
             amsi = compute_amsi(volumes, self.link_weights)
-            amsip = amsi + potential
-            amsip = np.where(contact, np.minimum(amsip, -(1.0 + depth)), amsip)
+            amsip = cap_contacts(amsi + potential, contact, depth)
         return AmsipBatch(
             amsi=amsi,
             potential=potential,
@@ -259,8 +269,7 @@ class AmsipEvaluator:
         min_clearance = per_link.min(axis=-1)
         contact = min_clearance <= 0.0
         depth = np.sum(np.clip(-clearances.clearance_m, 0.0, None), axis=(-2, -1))
-        amsip = amsi + potential
-        amsip = np.where(contact, np.minimum(amsip, -(1.0 + depth)), amsip)
+        amsip = cap_contacts(amsi + potential, contact, depth)
         return AmsipBatch(
             amsi=amsi,
             potential=potential,
