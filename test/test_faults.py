@@ -127,9 +127,13 @@ def test_camera_killed_arm_halts_after_staleness_limit(network, tmp_path):
     assert halted and halted[-1] == controller[-1] and all(s["level"] == ERROR for s in halted)
     halt_ns = halted[0]["stamp_ns"]
     # Halted at the first state more than camera_staleness_s after the camera's last message that
-    # reached the controller: the recorder's last one, or (sensor QoS is best effort, and under
-    # load the very last ones can be dropped at one subscriber) one or two before it.
-    assert last_camera_ns + 9 * STEP_NS <= halt_ns <= last_camera_ns + 11 * STEP_NS
+    # reached the controller (its own camera_age_s says which one)...
+    age_at_halt_ns = round(float(halted[0]["values"]["camera_age_s"]) * 1e9)
+    assert 10 * STEP_NS < age_at_halt_ns <= 11 * STEP_NS
+    # ... which is the recorder's last one, or (sensor QoS is best effort, and under load the very
+    # last ones can be dropped at one subscriber) one or two before it, or the one after it (the
+    # SIGKILL landed inside a publish, after the controller's copy and before the recorder's).
+    assert last_camera_ns - 2 * STEP_NS <= halt_ns - age_at_halt_ns <= last_camera_ns + STEP_NS
     assert [s["stamp_ns"] for s in halted] == list(range(halt_ns, controller[-1]["stamp_ns"] + 1, STEP_NS))
     assert any(s["level"] == WARN and s["message"].startswith("camera lost") for s in planner)
     assert any(s["level"] == ERROR and s["message"].startswith("halted: no camera data") for s in planner)
