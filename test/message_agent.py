@@ -126,9 +126,11 @@ def main() -> int:
     step_ns = round(spec["step_s"] * 1e9)
     rclpy.init()
     node = rclpy.create_node("message_agent")
-    # The graph's own QoS per topic: the recorder subscribes with the QoS of the first publisher it
-    # discovers, so a reliable stand-in on a best-effort topic would cut it off the real one.
-    qos = {topic: graph.COMMAND_QOS if topic in (graph.JOINT_COMMAND, graph.PLANNER_IMAGINARY) else graph.SENSOR_QOS for topic in TYPES}
+    # The graph's own publishers' QoS per topic: the recorder subscribes with the QoS of the
+    # publishers it discovers first, so a stand-in must offer what the real publisher offers. The
+    # streams are published reliable (STREAM_QOS): a best-effort stand-in discovered after the
+    # simulator was incompatible with the recorder's reliable reader and never matched it.
+    qos = {topic: graph.COMMAND_QOS if topic in (graph.JOINT_COMMAND, graph.PLANNER_IMAGINARY) else graph.STREAM_QOS for topic in TYPES}
     publishers = {topic: node.create_publisher(message_type, topic, qos[topic]) for topic, message_type in TYPES.items()}
     states: list[tuple[int, list[float], list[float], float]] = []
     statuses: list[dict] = []
