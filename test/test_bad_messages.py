@@ -105,7 +105,9 @@ INJECTED = [
 
 
 def test_graph_rejects_bad_messages_and_the_episode_is_unchanged(network, tmp_path):
-    overrides = ["simulation.duration_s=4.0"]
+    # 8 s (266 steps): the injection from step 30 takes ~0.2 s of wall time, ~70 steps of a graph
+    # at 10x real time; with 4 s the last bad commands could arrive after the episode ended.
+    overrides = ["simulation.duration_s=8.0"]
     # The agent subscribes /joint_states too: the simulator waits for it as well.
     parameters = {"simulator": {"expected_subscribers": ["/joint_states:5", "/clock:4", "/avoidman/summary:1", "/diagnostics:1"]}}
     run = Graph(network, tmp_path, SCENARIO, MODE, overrides, parameters, seed=SEED)
