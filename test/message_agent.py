@@ -11,8 +11,8 @@
   record every state, the simulator's statuses and the summary, and write OUT once the summary
   has arrived.
 
-Before publishing it waits until every publisher has its expected subscribers (DDS matching),
-so no message is lost to discovery.
+Before subscribing /joint_states it waits until every publisher has its expected subscribers
+(DDS matching), so no message is lost to discovery and the graph starts only once it can inject.
 """
 
 from __future__ import annotations
@@ -136,11 +136,6 @@ def main() -> int:
     statuses: list[dict] = []
     result: dict = {"states": states, "statuses": statuses}
     node.create_subscription(
-        JointState, graph.JOINT_STATES,
-        lambda m: states.append((messages.time_nanoseconds(m.header.stamp), list(m.position), list(m.velocity), time.monotonic())),
-        graph.SENSOR_QOS,
-    )
-    node.create_subscription(
         DiagnosticArray, graph.DIAGNOSTICS,
         lambda m: statuses.extend(
             {"stamp_ns": messages.time_nanoseconds(m.header.stamp), "name": s.name, "level": ord(s.level) if isinstance(s.level, bytes) else int(s.level),
@@ -157,6 +152,14 @@ def main() -> int:
         if time.monotonic() > deadline:
             print("message_agent: subscribers never matched", file=sys.stderr)
             return 1
+    # Only now subscribe /joint_states: the simulator waits for this subscription before its first
+    # step, so the graph cannot run ahead while the agent's publishers are still being discovered
+    # (an injection delayed by discovery arrived after a 10x episode had ended in a CI run).
+    node.create_subscription(
+        JointState, graph.JOINT_STATES,
+        lambda m: states.append((messages.time_nanoseconds(m.header.stamp), list(m.position), list(m.velocity), time.monotonic())),
+        graph.SENSOR_QOS,
+    )
     answered: set[int] = set()
     try:
         while rclpy.ok() and time.monotonic() < deadline + 120.0:
