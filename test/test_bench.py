@@ -6,6 +6,7 @@ import builtins
 
 from avoidman_ros.bench import peer
 from avoidman_ros.bench.targets import TargetCheck, evaluate, format_checks
+from avoidman_ros.bench.timing import median_run
 from avoidman_ros.cli import bench
 
 
@@ -73,3 +74,20 @@ def test_format_checks_counts_results():
     lines = format_checks([TargetCheck("a", 1.0, "≤ 2", True), TargetCheck("b", None, "≤ 2", None, "why")])
     assert lines[-1] == "1 met, 0 missed, 1 not measured"
     assert "(why)" in lines[2]
+
+
+def test_median_run_picks_the_middle_episode_and_keeps_every_run():
+    runs = [
+        {"wall_per_step_us": 3000.0, "realtime_factor": 10.0, "id": "a"},
+        {"error": "simulator exited"},
+        {"wall_per_step_us": 2500.0, "realtime_factor": 12.0, "id": "b"},
+        {"wall_per_step_us": 4000.0, "realtime_factor": 7.5, "id": "c"},
+    ]
+    chosen = median_run(runs)
+    assert chosen["id"] == "a"  # 2500 < 3000 < 4000; the failed run is left out
+    assert chosen["runs_wall_per_step_us"] == [3000.0, 2500.0, 4000.0]
+    assert chosen["runs_realtime_factor"] == [10.0, 12.0, 7.5]
+    assert "runs_wall_per_step_us" not in runs[0]  # a copy, the inputs are unchanged
+    # An even count takes the lower middle run; all failed: the first failure.
+    assert median_run(runs[2:])["id"] == "b"  # 2500 and 4000: the lower one
+    assert median_run([{"error": "x"}, {"error": "y"}]) == {"error": "x"}

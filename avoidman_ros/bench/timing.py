@@ -57,6 +57,32 @@ def summarise(wall_s: Sequence[float], cpu_s: Sequence[float]) -> Stats:
     )
 
 
+def median_run(runs: Sequence[dict], key: str = "wall_per_step_us") -> dict:
+    """The run whose ``key`` is the median of ``runs`` (the lower middle one for an even count),
+    with every run's ``key`` and realtime factor attached as ``runs_<key>`` and
+    ``runs_realtime_factor``.
+
+    A whole episode is one sample of a noisy machine (on the 2-core VM repeated episodes varied
+    by ±15 %), so the bench repeats it and reports the middle run instead of whichever came first.
+    Runs that failed (an ``error`` key) are left out; if all failed, the first is returned.
+
+    Args:
+        runs: Episode summaries, each with ``key`` unless it has ``error``.
+        key: The figure that orders the runs.
+
+    Returns:
+        A copy of the median run plus the lists (in run order).
+    """
+    good = [run for run in runs if "error" not in run]
+    if not good:
+        return dict(runs[0])
+    ordered = sorted(good, key=lambda run: run[key])
+    chosen = dict(ordered[(len(ordered) - 1) // 2])
+    chosen[f"runs_{key}"] = [run[key] for run in good]
+    chosen["runs_realtime_factor"] = [run.get("realtime_factor") for run in good]
+    return chosen
+
+
 def measure(call: Callable[[int], object], repetitions: int, warmup: int = 5) -> Stats:
     """Time ``call(i)`` for i = 0..repetitions−1 after ``warmup`` untimed calls.
 

@@ -15,7 +15,8 @@ p99 over many repetitions on this machine (see README "Performance"):
 * ``episode_realtime_factor_inprocess`` (``avoidman-run``'s loop) and
   ``episode_realtime_factor_graph`` (``avoidman-launch`` in lockstep), with the graph's overhead
   per step next to the DDS transport floor ``dds_roundtrip_us`` (a JointState round trip between
-  two processes, measured in the same run) and the peak RSS of every node process;
+  two processes, measured in the same run) and the peak RSS of every node process; each episode
+  runs 3 times (once with ``--quick``) and the median run is reported, with every run's factor;
 * the realtime mode at 100 Hz (``--realtime --set simulation.step_s=0.01``): missed deadlines;
 * references measured side by side: pinocchio Jacobian + numpy pinv + projector, and (if pin-pink
   is installed: ``pip install -e .[peer]``) pink's solve_ik; ``--peer pink`` adds whole episodes of
@@ -47,7 +48,7 @@ def _settings(quick: bool) -> dict:
             "controller_repetitions": 300, "planner_repetitions": 40, "amsip_repetitions": 300,
             "batch_repetitions": 20, "reference_repetitions": 300,
             "inprocess_s": {"pa10_straight": 3.0, "planar_af": 6.0},
-            "lockstep_s": 6.0, "realtime_s": 10.0, "dds_count": 300,
+            "lockstep_s": 6.0, "realtime_s": 10.0, "dds_count": 300, "episode_runs": 1,
             "peer_s": {"pa10_straight": 3.0, "planar_af": 6.0},
         }
     return {
@@ -55,7 +56,7 @@ def _settings(quick: bool) -> dict:
         "controller_repetitions": 3000, "planner_repetitions": 300, "amsip_repetitions": 3000,
         "batch_repetitions": 100, "reference_repetitions": 2000,
         "inprocess_s": {"pa10_straight": None, "planar_af": None},  # whole episodes
-        "lockstep_s": None, "realtime_s": 60.0, "dds_count": 2000,
+        "lockstep_s": None, "realtime_s": 60.0, "dds_count": 2000, "episode_runs": 3,
         "peer_s": {"pa10_straight": None, "planar_af": None},
     }
 
@@ -80,7 +81,7 @@ def _stats_dict(stats) -> dict:
 def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
     """Every measurement; the results dict that :func:`report` prints."""
     from avoidman_ros.bench import compute, fixtures, graph, peer as peer_module
-    from avoidman_ros.bench.timing import machine_record
+    from avoidman_ros.bench.timing import machine_record, median_run
 
     settings = _settings(quick)
     pink_version = peer_module.pink_available()
@@ -114,14 +115,16 @@ def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
     results["episodes"]["inprocess"] = {}
     for name in SCENARIOS:
         _log(f"{name}: in-process multi_preview episode")
-        results["episodes"]["inprocess"][name] = compute.run_inprocess_episode(name, "multi_preview", settings["inprocess_s"][name])
+        results["episodes"]["inprocess"][name] = median_run(
+            [compute.run_inprocess_episode(name, "multi_preview", settings["inprocess_s"][name]) for _ in range(settings["episode_runs"])]
+        )
     if not skip_graph:
         _log("DDS round trip")
         results["dds_roundtrip_us"] = graph.measure_dds_roundtrip(settings["dds_count"])
         _log("planar_af: node graph, lockstep")
         lockstep_s = settings["lockstep_s"]
         overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
-        lockstep = graph.run_launch("planar_af", "multi_preview", overrides)
+        lockstep = median_run([graph.run_launch("planar_af", "multi_preview", overrides) for _ in range(settings["episode_runs"])])
         inprocess = results["episodes"]["inprocess"]["planar_af"]
         if "error" not in lockstep:
             lockstep["hops"] = graph.LOCKSTEP_HOPS
@@ -205,10 +208,12 @@ def report(results: dict) -> list[str]:
             if "error" in summary:
                 lines.append(f"  {kind:<12} {name:<30} error: {summary['error']}")
                 continue
+            runs = summary.get("runs_realtime_factor") or []
             lines.append(
                 f"  {kind:<12} {name:<30} {summary['steps']:>6} {summary['sim_time']:>7.1f} {summary['wall_time']:>7.2f}"
                 f" {format_value(summary['realtime_factor']):>12} {summary['wall_per_step_us']:>13.0f}"
                 + (f"   missed {summary['missed_deadlines']}, stale {summary['stale_commands']}" if "missed_deadlines" in summary else "")
+                + (f"   median of {len(runs)} runs: " + " / ".join(format_value(r) for r in runs) + " ×" if len(runs) > 1 else "")
             )
     if "dds_roundtrip_us" in results:
         dds = results["dds_roundtrip_us"]
