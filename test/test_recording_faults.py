@@ -10,6 +10,8 @@
   :func:`avoidman_ros.bag.recover_bag` turns it into a complete bag rosbags reads, the recovered
   metrics rows are bit-identical to the first steps of the in-process run, and
   ``avoidman-analyze`` reports the bag as truncated with the time it covers.
+* **A stalled recorder.** SIGSTOP freezes the recorder (every thread, Fast DDS's included) twice
+  for 1 s mid-episode; the bag must still hold every message of every per-step stream.
 * **Ctrl-C / SIGTERM of the launcher.** SIGINT to the launcher's process group (what a terminal
   sends), twice in a row (an impatient user), or SIGTERM: every node stops and the bag is
   finalised (summary section and footer, statistics equal to the messages, final rosbag2 record),
@@ -38,6 +40,7 @@ from mcap.stream_reader import StreamReader
 from avoidman_ros.bag import BagDamagedWarning, BagReader, recover_bag
 from avoidman_ros.core.episode import run_episode
 from avoidman_ros.core.scenario import load_scenario
+from graph_harness import Graph
 from launcher_run import REPO_ROOT, LauncherRun, process_is_alive, wait_until_gone
 from netns import PrivateNetwork
 
@@ -258,3 +261,40 @@ def test_interrupting_the_launcher_finalises_the_bag(network, tmp_path, signals)
     with AnyReader([run.bag]) as reader:
         assert sum(1 for _ in reader.messages()) == bag.message_count
     assert not any(process_is_alive(pid) for pid in nodes.values())
+
+
+# -- a stalled recorder -------------------------------------------------------------------------
+
+#: The recorder is stopped (SIGSTOP, then SIGCONT) at these simulator steps, for STALL_S each.
+STALL_AT_STEPS, STALL_S = (150, 450), 1.0
+#: Every per-step stream: one message per step.
+PER_STEP_TOPICS = (
+    "/clock", "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/camera/window",
+    "/planner/imaginary_manipulators", "/planner/peaks", "/planner/amsip", "/avoidman/metrics",
+)
+
+
+def test_a_stalled_recorder_still_records_every_message(network, tmp_path):
+    # While the recorder is frozen, what the writers push overflows its shared-memory port and is
+    # lost in transit; Fast DDS repairs it from the writers' history (keep last 1000) once the
+    # recorder runs again. With keep last 100 these two 1 s stalls lost about half of every stream
+    # (472 of 1000 states were recorded), and even 0.2 s stalls lost a message or two.
+    run = Graph(network, tmp_path, SCENARIO, MODE, ["simulation.duration_s=30.0"], seed=SEED)
+    with run:
+        recorder = run.processes["recorder"].pid
+        for step in STALL_AT_STEPS:
+            run.wait_for_step(step)
+            os.kill(recorder, signal.SIGSTOP)
+            try:
+                time.sleep(STALL_S)
+            finally:
+                os.kill(recorder, signal.SIGCONT)
+        summary = run.wait_simulator()
+    assert summary["completed"] is True
+    bag = BagReader(run.bag)
+    assert not bag.is_damaged
+    counts = bag.message_counts()
+    assert {topic: counts[topic] for topic in PER_STEP_TOPICS} == dict.fromkeys(PER_STEP_TOPICS, summary["steps"])
+    # A stall did fall inside the episode: the recorder received no state for most of STALL_S.
+    log_times = [message.log_time_ns for message in bag.raw_messages(["/joint_states"])]
+    assert max(b - a for a, b in zip(log_times, log_times[1:])) >= 0.8 * STALL_S * 1e9

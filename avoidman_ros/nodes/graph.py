@@ -58,15 +58,18 @@ DIAGNOSTICS = "/diagnostics"
 
 #: Sensor-like streams: best effort, keep last 5 (rclpy's qos_profile_sensor_data).
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
-#: Commands, plans, /clock and metrics: reliable, keep last 100. The depth is the writer's history:
-#: a reliable sample a subscriber has not acknowledged is lost once 100 newer ones are written, and
-#: the recorder, which takes every message of 16 topics, may lag by tens of steps in a fast run.
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
-#: What the graph's streams are published with (states, camera, markers): reliable, keep last 100.
+#: Commands, plans, /clock and metrics: reliable, keep last 1000. The depth is the writer's history:
+#: a reliable sample a subscriber has not acknowledged is lost once 1000 newer ones are written. A
+#: recorder descheduled for a while (measured: SIGSTOP for 0.2 s mid-run) misses samples that
+#: Fast DDS then repairs only on a later heartbeat; with keep last 100 (0.3 s of a 10x run) they
+#: were gone by then and the bag lost 1-40 messages per topic, with 1000 none (1.0 s stalls, three
+#: times). The history holds what is written, so memory does not grow (node RSS unchanged).
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: What the graph's streams are published with (states, camera, markers): reliable, keep last 1000.
 #: The nodes read them best effort (SENSOR_QOS, compatible with a reliable writer: a late state is
 #: re-sent, never waited for), while the recorder reads them reliably and so gets every sample,
 #: even when it is descheduled for a few steps on the 2 cores the whole graph shares.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: Latched facts (readiness, the final summary): reliable, transient local.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

@@ -192,9 +192,9 @@ class RecorderNode(Node):
                         ParameterType.PARAMETER_DOUBLE, read_only=True),
         )
         self.declare_parameter(
-            "queue_depth", 100,
-            _descriptor("Keep-last depth of each subscription (room for bursts while a chunk is "
-                        "compressed).", ParameterType.PARAMETER_INTEGER, read_only=True),
+            "queue_depth", 1000,
+            _descriptor("Keep-last depth of each subscription (room for the backlog after the "
+                        "recorder was descheduled, as the graph's writers keep 1000).", ParameterType.PARAMETER_INTEGER, read_only=True),
         )
         self.declare_parameter(
             "metadata_yaml", "",
