@@ -173,8 +173,13 @@ def test_killed_nodes_restarted_rejoin_and_the_episode_completes(network, tmp_pa
 
 
 def test_planner_restarted_controller_returns_from_fallback(network, tmp_path):
-    # The launcher's realtime timeouts: planner 0.2 s, controller 0.3 s, simulator 0.5 s.
-    per_step = {"controller": {"diagnostics_period_s": 0.0}}  # the controller's mode at every step
+    # The launcher's realtime timeouts (planner 0.2 s, controller 0.3 s), but the simulator's
+    # command timeout 2 s instead of 0.5 s: in one fresh-clone CI run the SIGKILL stalled every
+    # delivery through the shared-memory transport for 1.0 s (state 61 reached the controller and
+    # the recorder 0.98 s after it was written, and the simulator itself did not tick in that
+    # time), and the simulator halted for want of commands. That stall is Fast DDS's, not the
+    # fallback under test (docs/reliability/faults.md).
+    per_step = {"controller": {"diagnostics_period_s": 0.0}, "simulator": {"command_timeout_s": 2.0}}  # the controller's mode at every step
     with Graph(network, tmp_path, SCENARIO, MODE, ["simulation.duration_s=8.0"], per_step, realtime=True, seed=SEED) as run:
         run.wait_for_step(60)
         run.kill("planner")

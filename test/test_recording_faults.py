@@ -40,7 +40,7 @@ from mcap.stream_reader import StreamReader
 from avoidman_ros.bag import BagDamagedWarning, BagReader, recover_bag
 from avoidman_ros.core.episode import run_episode
 from avoidman_ros.core.scenario import load_scenario
-from graph_harness import Graph
+from graph_harness import Graph, stamp_ns
 from launcher_run import REPO_ROOT, LauncherRun, process_is_alive, wait_until_gone
 from netns import PrivateNetwork
 
@@ -143,10 +143,19 @@ def test_our_reader_returns_every_message_of_the_complete_chunks(killed):
     assert bag.is_damaged
     assert {topic: n for topic, n in bag.message_counts().items() if n} == counts
     assert killed["steps_on_disk"] <= counts["/avoidman/metrics"] < STEPS
-    # Lockstep: state k, its measurement and its command come in one burst, so every stream is
-    # within one step of the metrics.
-    for topic in ("/clock", "/joint_states", "/joint_command", "/camera/targets"):
-        assert abs(counts[topic] - counts["/avoidman/metrics"]) <= 1, topic
+    # Lockstep cuts every stream within two steps of the metrics. With M metrics rows (steps
+    # 0..M-1) the cut lies after metrics M-1 and before metrics M. The simulator publishes state
+    # k+1 (and its clock) before the metrics of step k, so the states are M+1 or, cut between
+    # state M+1 and metrics M, M+2; command M answers state M, the camera's targets follow the
+    # state they measure: M or M+1 (M+2 if the camera beat the simulator's own measurement).
+    metrics = counts["/avoidman/metrics"]
+    assert counts["/joint_states"] - metrics in (1, 2) and counts["/clock"] - metrics in (1, 2)
+    assert 0 <= counts["/joint_command"] - metrics <= 1 and 0 <= counts["/camera/targets"] - metrics <= 2
+    # And no gaps: each stream holds exactly its first steps.
+    step_ns = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
+    for topic in ("/joint_states", "/joint_command"):
+        stamps = sorted(stamp_ns(m.message.header.stamp) for m in bag.messages([topic]))
+        assert stamps == [k * step_ns for k in range(counts[topic])], topic
     assert bag.metadata()["avoidman_run"]["mode"] == MODE  # written before the first chunk closed
 
 
