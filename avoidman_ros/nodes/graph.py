@@ -60,10 +60,10 @@ DIAGNOSTICS = "/diagnostics"
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
 #: Commands, plans, /clock and metrics: reliable, keep last 1000. The depth is the writer's history:
 #: a reliable sample a subscriber has not acknowledged is lost once 1000 newer ones are written. A
-#: recorder descheduled for a while (measured: SIGSTOP for 0.2 s mid-run) misses samples that
-#: Fast DDS then repairs only on a later heartbeat; with keep last 100 (0.3 s of a 10x run) they
-#: were gone by then and the bag lost 1-40 messages per topic, with 1000 none (1.0 s stalls, three
-#: times). The history holds what is written, so memory does not grow (node RSS unchanged).
+#: recorder that is descheduled (measured with SIGSTOP mid-run) misses what arrives meanwhile, and
+#: Fast DDS repairs that from the writer's history afterwards. With keep last 100 (0.3 s of a 10x
+#: run) the bag lost 1-2 messages per stream after 0.2 s stalls and about half of every stream
+#: after two 1 s stalls; with 1000 nothing (test_recording_faults). Node RSS is unchanged.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: What the graph's streams are published with (states, camera, markers): reliable, keep last 1000.
 #: The nodes read them best effort (SENSOR_QOS, compatible with a reliable writer: a late state is
