@@ -300,10 +300,23 @@ def test_a_stalled_recorder_still_records_every_message(network, tmp_path):
                 os.kill(recorder, signal.SIGCONT)
         summary = run.wait_simulator()
     assert summary["completed"] is True
+    steps = summary["steps"]
     bag = BagReader(run.bag)
     assert not bag.is_damaged
+    # Every step of every stream. The frozen reader can also hold up the writers (Fast DDS's
+    # shared-memory transport): in a fresh-clone CI run a state went unanswered for the simulator's
+    # resend_timeout_s (2 s) and was re-sent, so the state, its clock and its camera messages were
+    # in the bag twice (the planner and the controller answer a repeated state again too). A
+    # re-sent state is real traffic; what must hold is that nothing is missing.
+    step_ns = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
+    every_step = {k * step_ns for k in range(steps)}
+    for topic in ("/joint_states", "/joint_command", "/camera/targets", "/planner/imaginary_manipulators"):
+        assert {stamp_ns(m.message.header.stamp) for m in bag.messages([topic])} == every_step, topic
+    assert {stamp_ns(m.message.clock) for m in bag.messages(["/clock"])} == every_step
     counts = bag.message_counts()
-    assert {topic: counts[topic] for topic in PER_STEP_TOPICS} == dict.fromkeys(PER_STEP_TOPICS, summary["steps"])
+    assert counts["/avoidman/metrics"] == steps  # one row per integrated step, never re-sent
+    for topic in PER_STEP_TOPICS:
+        assert steps <= counts[topic] <= steps + summary["resent_states"], topic
     # A stall did fall inside the episode: the recorder received no state for most of STALL_S.
     log_times = [message.log_time_ns for message in bag.raw_messages(["/joint_states"])]
     assert max(b - a for a, b in zip(log_times, log_times[1:])) >= 0.8 * STALL_S * 1e9

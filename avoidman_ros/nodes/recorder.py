@@ -433,6 +433,7 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     shutdown = ShutdownRequest().install()
     node = None
+    executor = None
     status = EXIT_OK
     try:
         node = RecorderNode()
@@ -453,6 +454,11 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # As run_node does for the other nodes: the executor lets go of the node before it is
+        # destroyed (a SIGTERM-stopped recorder once closed its bag and then did not exit for 15 s
+        # in a fresh-clone CI run; not reproduced since).
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
