@@ -144,13 +144,14 @@ def test_our_reader_returns_every_message_of_the_complete_chunks(killed):
     assert {topic: n for topic, n in bag.message_counts().items() if n} == counts
     assert killed["steps_on_disk"] <= counts["/avoidman/metrics"] < STEPS
     # Lockstep cuts every stream within two steps of the metrics. With M metrics rows (steps
-    # 0..M-1) the cut lies after metrics M-1 and before metrics M. The simulator publishes state
-    # k+1 (and its clock) before the metrics of step k, so the states are M+1 or, cut between
-    # state M+1 and metrics M, M+2; command M answers state M, the camera's targets follow the
-    # state they measure: M or M+1 (M+2 if the camera beat the simulator's own measurement).
+    # 0..M-1) the cut lies after metrics M-1 and before metrics M. The simulator writes state k+1
+    # (and its clock) before the metrics of step k, one after the other, so the states are M+1
+    # or, cut between state M+1 and metrics M, M+2. Another node's messages reach the recorder
+    # on their own path and may come a step late (command M-1 after metrics M-1: 235 commands for
+    # 236 rows in a fresh-clone CI run) or early (command M, the camera's targets M and M+1).
     metrics = counts["/avoidman/metrics"]
     assert counts["/joint_states"] - metrics in (1, 2) and counts["/clock"] - metrics in (1, 2)
-    assert 0 <= counts["/joint_command"] - metrics <= 1 and 0 <= counts["/camera/targets"] - metrics <= 2
+    assert -1 <= counts["/joint_command"] - metrics <= 1 and -1 <= counts["/camera/targets"] - metrics <= 2
     # And no gaps: each stream holds exactly its first steps.
     step_ns = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
     for topic in ("/joint_states", "/joint_command"):
