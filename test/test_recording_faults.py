@@ -47,6 +47,7 @@ from netns import PrivateNetwork
 SCENARIO, MODE, SEED = "planar_af", "multi_preview", 3
 DURATION_S = 15.0
 STEPS = 500  # 15 s / 0.03 s
+STEP_NS = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
 #: Steps that must be on disk (in complete chunks) before the recorder is killed.
 KILL_AFTER_STEPS = 120
 _MAGIC = b"\x89MCAP0\r\n"
@@ -153,10 +154,9 @@ def test_our_reader_returns_every_message_of_the_complete_chunks(killed):
     assert counts["/joint_states"] - metrics in (1, 2) and counts["/clock"] - metrics in (1, 2)
     assert -1 <= counts["/joint_command"] - metrics <= 1 and -1 <= counts["/camera/targets"] - metrics <= 2
     # And no gaps: each stream holds exactly its first steps.
-    step_ns = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
     for topic in ("/joint_states", "/joint_command"):
         stamps = sorted(stamp_ns(m.message.header.stamp) for m in bag.messages([topic]))
-        assert stamps == [k * step_ns for k in range(counts[topic])], topic
+        assert stamps == [k * STEP_NS for k in range(counts[topic])], topic
     assert bag.metadata()["avoidman_run"]["mode"] == MODE  # written before the first chunk closed
 
 
@@ -277,7 +277,7 @@ def test_interrupting_the_launcher_finalises_the_bag(network, tmp_path, signals)
 
 #: The recorder is stopped (SIGSTOP, then SIGCONT) at these simulator steps, for STALL_S each.
 STALL_AT_STEPS, STALL_S = (150, 450), 1.0
-#: Every per-step stream: one message per step.
+#: Every per-step stream: one message per step (a re-sent state and its answers add one more).
 PER_STEP_TOPICS = (
     "/clock", "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/camera/window",
     "/planner/imaginary_manipulators", "/planner/peaks", "/planner/amsip", "/avoidman/metrics",
@@ -309,8 +309,7 @@ def test_a_stalled_recorder_still_records_every_message(network, tmp_path):
     # resend_timeout_s (2 s) and was re-sent, so the state, its clock and its camera messages were
     # in the bag twice (the planner and the controller answer a repeated state again too). A
     # re-sent state is real traffic; what must hold is that nothing is missing.
-    step_ns = round(load_scenario(SCENARIO).simulation.step_s * 1e9)
-    every_step = {k * step_ns for k in range(steps)}
+    every_step = {k * STEP_NS for k in range(steps)}
     for topic in ("/joint_states", "/joint_command", "/camera/targets", "/planner/imaginary_manipulators"):
         assert {stamp_ns(m.message.header.stamp) for m in bag.messages([topic])} == every_step, topic
     assert {stamp_ns(m.message.clock) for m in bag.messages(["/clock"])} == every_step
