@@ -11,7 +11,15 @@ and then blocks reading its stdin); every command is run through
 ``nsenter --net=/proc/<holder>/ns/net``, which joins that namespace and execs the command
 (no fork for a network namespace, so ``Popen.pid`` is the command itself and signals sent to it
 reach it). Closing the holder's stdin ends it; the namespace disappears with its last process.
-Shared memory transport still works: /dev/shm is not namespaced.
+
+/dev/shm is not namespaced by ``--net``, and Fast DDS keeps its shared-memory transport there:
+segments and ports named by domain and participant id, left behind by every killed process (a
+port whose owner died stalls its writers until Fast DDS's watchdog gives up on it, about 1 s). So
+the holder also gets a private mount namespace with its own empty tmpfs on /dev/shm
+(``unshare --mount``, propagation private), which commands join too (``nsenter --mount``,
+``--wd`` keeps their working directory): no test sees another test's segments, and they vanish
+with the namespace. Where mounting is not permitted the namespace is network-only
+(:attr:`PrivateNetwork.private_shm` False).
 
 Without root (or without ``unshare``/``nsenter``/``ip``, or where unsharing is not permitted)
 commands run directly and :attr:`PrivateNetwork.isolated` is False with the reason in
@@ -53,6 +61,8 @@ class PrivateNetwork:
         self.isolated = False
         #: Why not isolated ("" when isolated).
         self.reason = ""
+        #: True if the namespace also has its own /dev/shm (Fast DDS shared memory).
+        self.private_shm = False
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -97,20 +107,29 @@ class PrivateNetwork:
 
     # -- running commands --------------------------------------------------------------------
 
-    def command(self, argv: Sequence[str]) -> list[str]:
-        """``argv`` prefixed so it runs inside the namespace (unchanged when not isolated)."""
+    def command(self, argv: Sequence[str], cwd: str | os.PathLike[str] | None = None) -> list[str]:
+        """``argv`` prefixed so it runs inside the namespace (unchanged when not isolated).
+
+        Args:
+            argv: The command.
+            cwd: Its working directory (default: ours); joining a mount namespace resets it to /.
+        """
         argv = [os.fspath(part) for part in argv]
         if not self.isolated or self._holder is None:
             return argv
-        return ["nsenter", f"--net=/proc/{self._holder.pid}/ns/net", "--", *argv]
+        prefix = ["nsenter", f"--net=/proc/{self._holder.pid}/ns/net"]
+        if self.private_shm:
+            directory = os.path.abspath(os.fspath(cwd) if cwd is not None else os.getcwd())
+            prefix += [f"--mount=/proc/{self._holder.pid}/ns/mnt", f"--wd={directory}"]
+        return [*prefix, "--", *argv]
 
     def popen(self, argv: Sequence[str], **kwargs: Any) -> subprocess.Popen:
         """``subprocess.Popen`` of ``argv`` inside the namespace; its pid is the command's own."""
-        return subprocess.Popen(self.command(argv), **kwargs)
+        return subprocess.Popen(self.command(argv, kwargs.get("cwd")), **kwargs)
 
     def run(self, argv: Sequence[str], **kwargs: Any) -> subprocess.CompletedProcess:
         """``subprocess.run`` of ``argv`` inside the namespace."""
-        return subprocess.run(self.command(argv), **kwargs)
+        return subprocess.run(self.command(argv, kwargs.get("cwd")), **kwargs)
 
     def interfaces(self) -> list[str]:
         """Names of the network interfaces a command sees (``ip -o link``)."""
@@ -137,10 +156,20 @@ class PrivateNetwork:
         return ""
 
     def _start_holder(self) -> str:
-        """Start the holder; '' on success, else the reason."""
-        script = "ip link set lo up && echo ready && exec cat >/dev/null"
+        """Start the holder (with a private /dev/shm if permitted); '' on success, else the reason."""
+        reason = self._start_holder_with(
+            ["unshare", "--net", "--mount", "--propagation", "private"],
+            "mount -t tmpfs -o mode=1777 tmpfs /dev/shm && ",
+        )
+        if not reason:
+            self.private_shm = True
+            return ""
+        return self._start_holder_with(["unshare", "--net"], "")
+
+    def _start_holder_with(self, unshare: list[str], prepare: str) -> str:
+        script = prepare + "ip link set lo up && echo ready && exec cat >/dev/null"
         holder = subprocess.Popen(
-            ["unshare", "--net", "--", "sh", "-c", script],
+            [*unshare, "--", "sh", "-c", script],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -156,6 +185,6 @@ class PrivateNetwork:
             for stream in (holder.stdin, holder.stdout, holder.stderr):
                 if stream is not None:
                     stream.close()
-            return f"unshare --net failed: {error or 'no ready line'}"
+            return f"{' '.join(unshare)} failed: {error or 'no ready line'}"
         self._holder = holder
         return ""

@@ -310,6 +310,20 @@ def test_private_network_has_only_loopback(network):
     assert "127.0.0.1" in completed.stdout
 
 
+def test_private_network_has_its_own_shared_memory(tmp_path):
+    # Fast DDS's shared-memory segments and ports live in /dev/shm, which --net does not isolate.
+    with PrivateNetwork() as network:
+        if not network.private_shm:
+            pytest.skip(f"no private /dev/shm: {network.reason or 'mount namespace not permitted'}")
+        name = f"avoidman-test-{os.getpid()}-{tmp_path.name}"
+        script = f"ls -A /dev/shm; touch /dev/shm/{name}; ls -A /dev/shm; pwd"
+        completed = network.run(["sh", "-c", script], capture_output=True, text=True, timeout=10, cwd=tmp_path)
+        assert completed.returncode == 0, completed.stderr
+        # Empty at first, then only our file; the working directory survives joining the mounts.
+        assert completed.stdout.split() == [name, str(tmp_path)]
+        assert not (Path("/dev/shm") / name).exists()
+
+
 # -- recorder ----------------------------------------------------------------------------------
 
 
