@@ -166,7 +166,13 @@ def test_killed_nodes_restarted_rejoin_and_the_episode_completes(network, tmp_pa
     assert summary["steps"] - 1 <= len(controller) <= summary["steps"]
     assert {s["values"]["active_mode"] for s in controller} == {MODE}
     commands = {stamp for stamp, _, _ in read_joint_messages(run.bag, "/joint_command")}
-    assert commands == {k * STEP_NS for k in range(summary["steps"])}
+    steps = {k * STEP_NS for k in range(summary["steps"])}
+    # Every command is in the bag, except that the SIGKILL may land inside the publish of one: it
+    # reaches the simulator (which steps on it) but not the recorder, whose copy the dead writer can
+    # no longer repair (fresh-clone CI: the command of 0.72 s). Its status is then missing too.
+    missing = steps - commands
+    assert commands <= steps and len(missing) <= 1
+    assert missing <= steps - {s["stamp_ns"] for s in controller}
     # Each restarted process announced itself again (the first lives did so before the start).
     ready = [record.message.data for record in BagReader(run.bag).messages(["/avoidman/ready"])]
     assert sorted(ready) == sorted(["camera_window", "planner", "controller", "simulator", "controller", "planner", "camera_window"])
