@@ -36,6 +36,7 @@ simulator:
     command_timeout_s: 6.0      # no valid command for this long: halt the arm and end the episode
     required_nodes: [camera_window, planner, controller]
     marker_period_s: 0.1        # /avoidman/markers this often in sim time (0: every step)
+    clock_period_s: 0.1         # /clock this often in sim time (0: with every state; at most 0.5)
     summary_path: ""
 recorder:
   ros__parameters:

@@ -177,6 +177,19 @@ def stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
+#: The simulator's default ``clock_period_s`` (0.1 s of sim time), ns.
+CLOCK_PERIOD_NS = 100_000_000
+
+
+def expected_clock_stamps(state_stamps_ns: Any, period_ns: int = CLOCK_PERIOD_NS) -> list[int]:
+    """The /clock stamps a simulator publishing states at these stamps sends: the first state of
+    each period k·period_ns (every state with period 0), in order."""
+    first_of_slot: dict[int, int] = {}
+    for stamp in sorted(set(state_stamps_ns)):
+        first_of_slot.setdefault(stamp // period_ns if period_ns > 0 else stamp, stamp)
+    return sorted(first_of_slot.values())
+
+
 def read_statuses(bag: Path) -> list[dict]:
     """Every /diagnostics status in the bag: stamp_ns, name, level, message, values."""
     reader = BagReader(bag)

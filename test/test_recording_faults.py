@@ -40,7 +40,7 @@ from mcap.stream_reader import StreamReader
 from avoidman_ros.bag import BagDamagedWarning, BagReader, recover_bag
 from avoidman_ros.core.episode import run_episode
 from avoidman_ros.core.scenario import load_scenario
-from graph_harness import Graph, stamp_ns
+from graph_harness import Graph, expected_clock_stamps, stamp_ns
 from launcher_run import REPO_ROOT, LauncherRun, process_is_alive, wait_until_gone
 from netns import PrivateNetwork
 
@@ -151,7 +151,12 @@ def test_our_reader_returns_every_message_of_the_complete_chunks(killed):
     # on their own path and may come a step late (command M-1 after metrics M-1: 235 commands for
     # 236 rows in a fresh-clone CI run) or early (command M, the camera's targets M and M+1).
     metrics = counts["/avoidman/metrics"]
-    assert counts["/joint_states"] - metrics in (1, 2) and counts["/clock"] - metrics in (1, 2)
+    assert counts["/joint_states"] - metrics in (1, 2)
+    # The clock follows its own state (clock_period_s): one for the first state of each period,
+    # written right after it, so the cut may fall between the last state and its clock.
+    states = sorted(stamp_ns(m.message.header.stamp) for m in bag.messages(["/joint_states"]))
+    clocks = [stamp_ns(m.message.clock) for m in bag.messages(["/clock"])]
+    assert clocks in (expected_clock_stamps(states), expected_clock_stamps(states[:-1]))
     assert -1 <= counts["/joint_command"] - metrics <= 1 and -1 <= counts["/camera/targets"] - metrics <= 2
     # And no gaps: each stream holds exactly its first steps.
     for topic in ("/joint_states", "/joint_command"):
@@ -279,7 +284,7 @@ def test_interrupting_the_launcher_finalises_the_bag(network, tmp_path, signals)
 STALL_AT_STEPS, STALL_S = (150, 450), 1.0
 #: Every per-step stream: one message per step (a re-sent state and its answers add one more).
 PER_STEP_TOPICS = (
-    "/clock", "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/camera/window",
+    "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/camera/window",
     "/planner/imaginary_manipulators", "/planner/peaks", "/planner/amsip", "/avoidman/metrics",
 )
 
@@ -306,13 +311,14 @@ def test_a_stalled_recorder_still_records_every_message(network, tmp_path):
     assert not bag.is_damaged
     # Every step of every stream. The frozen reader can also hold up the writers (Fast DDS's
     # shared-memory transport): in a fresh-clone CI run a state went unanswered for the simulator's
-    # resend_timeout_s (2 s) and was re-sent, so the state, its clock and its camera messages were
+    # resend_timeout_s (2 s) and was re-sent, so the state and its camera messages were
     # in the bag twice (the planner and the controller answer a repeated state again too). A
     # re-sent state is real traffic; what must hold is that nothing is missing.
     every_step = {k * STEP_NS for k in range(steps)}
     for topic in ("/joint_states", "/joint_command", "/camera/targets", "/planner/imaginary_manipulators"):
         assert {stamp_ns(m.message.header.stamp) for m in bag.messages([topic])} == every_step, topic
-    assert {stamp_ns(m.message.clock) for m in bag.messages(["/clock"])} == every_step
+    # One clock per clock_period_s, never re-sent with a state.
+    assert [stamp_ns(m.message.clock) for m in bag.messages(["/clock"])] == expected_clock_stamps(every_step)
     counts = bag.message_counts()
     assert counts["/avoidman/metrics"] == steps  # one row per integrated step, never re-sent
     for topic in PER_STEP_TOPICS:

@@ -104,7 +104,7 @@ def test_bag_holds_every_documented_topic_with_type_and_count(graph_run):
     counts = reader.message_counts()
     steps = graph_run["expected"]["steps"]
     # One message per step on every lockstep stream (state k = 0..N-1 is answered once each).
-    for topic in ("/clock", "/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/planner/imaginary_manipulators", "/avoidman/metrics"):
+    for topic in ("/joint_states", "/joint_command", "/camera/targets", "/camera/obstacles", "/planner/imaginary_manipulators", "/avoidman/metrics"):
         assert counts[topic] == steps, topic
     assert counts["/avoidman/summary"] == 1
     assert counts["/avoidman/ready"] == 4  # camera_window, planner, controller, simulator
@@ -115,13 +115,21 @@ def test_bag_holds_every_documented_topic_with_type_and_count(graph_run):
     assert "rosbag2" in metadata
 
 
-def test_clock_is_monotonic_and_matches_the_steps(graph_run):
+def test_clock_is_monotonic_and_follows_its_period(graph_run):
     reader = BagReader(graph_run["bag"])
     stamps = [m.message.clock.sec * 1_000_000_000 + m.message.clock.nanosec for m in reader.messages(["/clock"])]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
-    assert stamps[0] == 0
+    # One clock per 0.1 s of sim time (clock_period_s), with the first state of each period:
+    # at h = 0.03 s the stamps 0, 0.12, 0.21, 0.3, 0.42, ... s, one for every 10/3 states.
     step_ns = round(load_scenario(graph_run["expected"]["scenario"]).simulation.step_s * 1e9)
-    assert all(abs((b - a) - step_ns) <= 1 for a, b in zip(stamps, stamps[1:]))
+    steps = graph_run["expected"]["steps"]
+    state_stamps = [round(k * step_ns) for k in range(steps)]
+    slots = {}
+    for stamp in state_stamps:
+        slots.setdefault(stamp // 100_000_000, stamp)
+    assert stamps == sorted(slots.values())
+    assert stamps[0] == 0
+    assert all(step_ns <= b - a < 100_000_000 + step_ns for a, b in zip(stamps, stamps[1:]))
 
 
 def test_metrics_in_the_bag_reproduce_the_summary(graph_run):

@@ -98,21 +98,27 @@ def declare_seconds(node: Node, name: str, default: float, description: str, low
 
 #: Default period of the visualization-only marker topics, s of sim time (10 Hz, what RViz needs).
 MARKER_PERIOD_S = 0.1
+#: Default period of ``/clock``, s of sim time. Every node and the recorder read the clock, so a
+#: clock message per step cost about 5 deliveries and 4 Python callbacks a step (about 0.8 ms of
+#: CPU per 3 ms lockstep step on this 2-core machine, measured with ``perf sched``); rosbag2's
+#: player and simulators publish it at a rate of their own for the same reason. The nodes' clocks
+#: then lag the states by at most this period, far inside the future-stamp tolerance
+#: (:data:`avoidman_ros.nodes.validation.FUTURE_STAMP_TOLERANCE_S`).
+CLOCK_PERIOD_S = 0.1
 
 
-class MarkerSchedule:
-    """When a node publishes its visualization-only markers (``marker_period_s``, sim time).
+class SimTimeSchedule:
+    """The first stamp of each period of sim time, from a node parameter in seconds.
 
-    Markers are for RViz/Foxglove and nothing reads them back; each MarkerArray costs its
-    publisher 100–200 µs of DDS write per step on this machine, so they follow their own rate
-    instead of the control period: at stamps on the grid k·``marker_period_s``, the first stamp
-    of each period (0: every step).
+    Periods are the grid k·period; :meth:`due` is True for the first stamp seen in each (and for
+    every stamp with period 0). A stamp seen again (a re-sent state) is not due again.
+
+    Attributes:
+        period_ns: The period, ns of sim time (0: every stamp).
     """
 
-    def __init__(self, node: Node) -> None:
-        self.period_ns: int = encoding.time_to_nanoseconds(declare_seconds(
-            node, "marker_period_s", MARKER_PERIOD_S, "publish visualization markers this often in sim time (0: every step)", 0.0, 60.0
-        ))
+    def __init__(self, node: Node, parameter: str, default_s: float, description: str, high_s: float = 60.0) -> None:
+        self.period_ns: int = encoding.time_to_nanoseconds(declare_seconds(node, parameter, default_s, description, 0.0, high_s))
         self._last_slot: int | None = None
 
     def due(self, stamp_ns: int) -> bool:
@@ -124,6 +130,30 @@ class MarkerSchedule:
             return False
         self._last_slot = slot
         return True
+
+
+class MarkerSchedule(SimTimeSchedule):
+    """When a node publishes its visualization-only markers (``marker_period_s``, sim time).
+
+    Markers are for RViz/Foxglove and nothing reads them back; each MarkerArray costs its
+    publisher 100–200 µs of DDS write per step on this machine, so they follow their own rate
+    instead of the control period: at stamps on the grid k·``marker_period_s``, the first stamp
+    of each period (0: every step).
+    """
+
+    def __init__(self, node: Node) -> None:
+        super().__init__(node, "marker_period_s", MARKER_PERIOD_S, "publish visualization markers this often in sim time (0: every step)")
+
+
+class ClockSchedule(SimTimeSchedule):
+    """When the simulator publishes ``/clock`` (``clock_period_s``, sim time; 0: with every state).
+
+    At most half the future-stamp tolerance, so a receiver's clock never lags a state by enough
+    to reject it.
+    """
+
+    def __init__(self, node: Node) -> None:
+        super().__init__(node, "clock_period_s", CLOCK_PERIOD_S, "publish /clock this often in sim time (0: with every state)", 0.5)
 
 
 #: Default longest time between two /diagnostics statuses of a node, s of sim time.

@@ -106,6 +106,7 @@ class SimulatorNode(Node):
         self.progress_interval_s: float = self.get_parameter("progress_interval_s").value
 
         self.marker_schedule = graph.MarkerSchedule(self)
+        self.clock_schedule = graph.ClockSchedule(self)
 
         self.robot = scenario.build_robot()
         self.stage = SimulationStage(scenario, self.robot)
@@ -189,10 +190,11 @@ class SimulatorNode(Node):
             self.state_first_sent_wall = self.last_sent_wall
         self.state_stamp_ns = stamp_ns
         # The state first: the graph waits for it, and the clock (five readers) would delay it by
-        # its whole write; a node that sees the state before its clock is one step behind, far
-        # inside the future-stamp tolerance.
+        # its whole write; a node that sees the state before its clock is one clock period
+        # behind, far inside the future-stamp tolerance. A re-sent state re-sends no clock.
         self.state_publisher.publish(messages.serialized_joint_state(self.state_stamp_ns, self.robot.joint_names, q, self.stage.simulator.velocity))
-        self.clock_publisher.publish(cdr.encode_clock(self.state_stamp_ns))
+        if self.clock_schedule.due(stamp_ns):
+            self.clock_publisher.publish(cdr.encode_clock(self.state_stamp_ns))
 
     def resend_if_unanswered(self) -> None:
         if self.finished:
