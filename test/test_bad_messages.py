@@ -164,6 +164,12 @@ def test_validator_counts_every_rejection_and_logs_each_kind_once_per_interval()
     assert not validator.accept("/t", Problem("non_finite", "x"))
     assert validator.counts["non_finite"] == 6 and validator.counts["stale_stamp"] == 1 and validator.total == 7
     assert len(logger.lines) == 3 and "(4 more of this kind since the last report)" in logger.lines[2]
+    values = {value.key: value.value for value in validator.diagnostic_values()}
+    assert values["rejected_non_finite"] == "6" and values["rejected_stale_stamp"] == "1" and values["rejected_total"] == "7"
+    # The listed values follow every later rejection (they are kept between rejections).
+    assert not validator.accept("/t", Problem("wrong_length", "z"))
+    values = {value.key: value.value for value in validator.diagnostic_values()}
+    assert values["rejected_wrong_length"] == "1" and values["rejected_total"] == "8"
 
 
 def test_stamped_inputs_lose_a_silent_input_after_the_wait_and_recover_on_a_fresh_one():

@@ -232,3 +232,46 @@ def test_measurement_float_paths_equal_the_array_paths():
         for target, position in zip(measurement.future_targets, targets.position_m):
             if target is not None:
                 assert target.position_m.tobytes() == position.tobytes()
+
+
+def test_measurement_stage_reuses_round_trips_of_the_same_obstacles_only():
+    from avoidman_ros.core import encoding
+    from avoidman_ros.core.episode import MeasurementStage, build_controller_parameters, round_trip_measurement
+    from avoidman_ros.core.scenario import load_scenario
+
+    scenario = load_scenario("planar_af")
+    robot = scenario.build_robot()
+    parameters = build_controller_parameters(scenario, "multi_preview")
+    stage = MeasurementStage(scenario, robot, parameters, 0)
+    twin = scenario.build_camera(0)  # the same camera, measured without the stage's memo
+    q = scenario.initial_q_rad.copy()
+    previous = None
+    for step in range(0, 400, 7):
+        time_s = step * 0.05
+        got = stage.compute(time_s, q)
+        hand_position, _ = robot.compute_hand_pose(q)
+        raw = twin.compute_measurement(time_s, hand_position, scenario.trajectory, scenario.world, parameters.preview_time_s, parameters.preview_count)
+        expected = round_trip_measurement(raw)
+        assert got.seen_obstacle_ids == expected.seen_obstacle_ids
+        assert [repr(p) for p in got.seen_obstacles] == [repr(p) for p in expected.seen_obstacles]
+        assert all(p is encoding.round_trip_primitive(s) for p, s in zip(got.seen_obstacles, raw.seen_obstacles))
+        assert got.future_times_s.tobytes() == expected.future_times_s.tobytes()
+        for a, b in zip(got.future_targets, expected.future_targets, strict=True):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert a.position_m.tobytes() == b.position_m.tobytes() and a.approach.tobytes() == b.approach.tobytes()
+        if previous is not None and len(previous.seen_obstacles) == len(got.seen_obstacles):
+            assert all(a is b for a, b in zip(previous.seen_obstacles, got.seen_obstacles))  # static: the same objects
+        previous = got
+        q = q + 0.01
+
+
+def test_future_targets_own_their_arrays():
+    camera = CameraWindow("box", half_extents_m=[5.0, 5.0, 5.0])
+    measurement = camera.compute_measurement(2.0, hand(2.0), LINE, World(), preview_time_s=0.5, preview_count=3)
+    first, second = measurement.future_targets[0], measurement.future_targets[1]
+    approach = second.approach.copy()
+    first.position_m[0] = 99.0
+    first.approach[:] = 99.0
+    assert second.position_m[0] == 3.0 and np.array_equal(second.approach, approach)
+    assert camera.compute_measurement(2.0, hand(2.0), LINE, World(), 0.5, 3).future_targets[0].position_m[0] == 2.5

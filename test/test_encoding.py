@@ -86,3 +86,61 @@ def test_memoised_target_round_trip_equals_encode_then_decode():
         assert received.position_m.tobytes() == expected.position_m.tobytes()
         assert received.approach.tobytes() == expected.approach.tobytes()
         assert received.position_m is not target.position_m
+
+
+def _reference_quaternion(approach: np.ndarray) -> np.ndarray:
+    """The quaternion of encode_target as first written: through the rotation matrix."""
+    from avoidman_ros.core.encoding import _rotation_with_z
+
+    return rotation_to_quaternion(_rotation_with_z(approach))
+
+
+def test_scalar_target_encoding_is_bit_identical_to_the_matrix_path():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from avoidman_ros.core.encoding import approach_quaternion, encode_target, encode_target_floats
+
+    component = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False) | st.sampled_from([0.0, -0.0, 1.0, -1.0, 0.9, -0.9])
+
+    @settings(max_examples=400, deadline=None)
+    @given(st.tuples(component, component, component).filter(lambda a: sum(v * v for v in a) > 1e-12), st.tuples(component, component, component))
+    def check(approach, position):
+        approach = np.array(approach)
+        expected = _reference_quaternion(approach)
+        assert np.array(approach_quaternion(approach)).tobytes() == expected.tobytes()
+        assert approach_quaternion(approach) == approach_quaternion(approach.copy())  # memoised, same floats
+        target = HandTarget(np.array(position), approach)
+        got_position, got_quaternion = encode_target(target)
+        assert got_quaternion.tobytes() == expected.tobytes()
+        assert np.array(encode_target_floats(target)).tobytes() == np.concatenate([got_position, expected]).tobytes()
+
+    check()
+    # -0.0 and 0.0 are distinct keys: the memo never hands one's quaternion to the other.
+    for approach in ([-0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, -0.0, -1.0], [0.95, -0.0, 0.1]):
+        approach = np.array(approach)
+        assert np.array(approach_quaternion(approach)).tobytes() == _reference_quaternion(approach).tobytes()
+
+
+def test_scalar_target_decoding_is_bit_identical_to_the_matrix_path():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from avoidman_ros.core.encoding import decode_target, decode_target_floats
+
+    component = st.floats(min_value=-1.0, max_value=1.0, allow_nan=False) | st.sampled_from([0.0, -0.0, 1.0, -1.0, 0.5])
+    position = st.floats(min_value=-2.0, max_value=2.0, allow_nan=False)
+
+    @settings(max_examples=400, deadline=None)
+    @given(st.tuples(component, component, component, component).filter(lambda q: sum(v * v for v in q) > 1e-12), st.tuples(position, position, position))
+    def check(quaternion, point):
+        # The reference: the whole rotation matrix of the quaternion, its third column.
+        expected = decode_target(np.array(point), np.array(quaternion))
+        got = decode_target_floats(*point, *quaternion)
+        assert got.position_m.tobytes() == expected.position_m.tobytes()
+        assert got.approach.tobytes() == expected.approach.tobytes()
+
+    check()
+    # And against the matrix itself, for a rotation about a tilted axis.
+    quaternion = rotation_to_quaternion(rpy_to_rotation(np.array([0.3, -1.1, 2.0])))
+    assert decode_target_floats(0.0, 0.0, 0.0, *quaternion).approach.tobytes() == quaternion_to_rotation(quaternion)[:, 2].copy().tobytes()

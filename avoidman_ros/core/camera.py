@@ -281,6 +281,7 @@ class CameraWindow:
         self.rng: np.random.Generator = np.random.default_rng(self.seed)
         self.memory: dict[str, Primitive] = {}
         self._sorted_ids: tuple[World, tuple[str, ...], tuple[str, ...]] | None = None
+        self._offsets: tuple[tuple, np.ndarray] | None = None
         self._half_extents_list: tuple[float, ...] = () if self.half_extents_m is None else tuple(self.half_extents_m.tolist())
         self._coal_shapes: weakref.WeakKeyDictionary[
             Primitive, tuple[coal.CollisionGeometry, coal.Transform3s, tuple[int, np.ndarray] | None]
@@ -357,11 +358,6 @@ class CameraWindow:
         self._sorted_ids = (world, keys, ids)
         return ids
 
-    def _noisy(self, position_m: np.ndarray) -> np.ndarray:
-        if self.noise_std_m == 0.0:
-            return np.array(position_m, dtype=float)
-        return position_m + self.rng.normal(0.0, self.noise_std_m, size=3)
-
     def compute_measurement(
         self,
         time_s: float,
@@ -389,7 +385,7 @@ class CameraWindow:
         if int(preview_count) != preview_count or preview_count < 0:
             raise ValueError(f"preview_count must be an integer >= 0, got {preview_count!r}")
         hand = np.asarray(hand_position_m, dtype=float).reshape(3)
-        future_times = float(time_s) + preview_time_s * np.arange(1, int(preview_count) + 1, dtype=float)
+        future_times = float(time_s) + self._preview_offsets(preview_time_s, int(preview_count))
         targets = trajectory.compute_targets(future_times)
         center = hand + self.offset_m
         if self.shape == "box":
@@ -400,23 +396,44 @@ class CameraWindow:
                        for x, y, z in targets.position_m.tolist()]
         else:
             visible = self.contains_points(hand, targets.position_m).tolist()
-        future_targets: list[HandTarget | None] = []
-        for index, seen in enumerate(visible):
-            if seen:
-                position = self._noisy(targets.position_m[index])
-                future_targets.append(HandTarget(position, targets.approach[index].copy()))
-            else:
-                future_targets.append(None)
+        future_targets: list[HandTarget | None] = [None] * len(visible)
+        if any(visible):
+            # One copy of each batch array, then a row of it per target (the targets own the
+            # copies), instead of two array copies per visible target.
+            positions, approaches = np.array(targets.position_m, dtype=float), targets.approach.copy()
+            noisy = self.noise_std_m != 0.0
+            for index, seen in enumerate(visible):
+                if seen:
+                    position = positions[index]
+                    if noisy:
+                        position = position + self.rng.normal(0.0, self.noise_std_m, size=3)
+                    future_targets[index] = HandTarget(position, approaches[index])
+        memory = self.memory
+        exact = not self.noise_std_m > 0.0
         for identifier, primitive in world.compute_identified_obstacles(time_s):
+            if exact and memory.get(identifier) is primitive:
+                # Already remembered as this very object (a static obstacle, step after step):
+                # seen or not, the memory stays as it is, so the intersection test is skipped.
+                continue
             if self._intersects_at(center, primitive):
                 if self.noise_std_m > 0.0:
                     primitive = translate_primitive(primitive, self.rng.normal(0.0, self.noise_std_m, size=3))
-                self.memory[identifier] = primitive
+                memory[identifier] = primitive
         ids = self._sorted_memory_ids(world)
         return Measurement(
             time_s=float(time_s),
             future_times_s=future_times,
             future_targets=future_targets,
-            seen_obstacles=tuple(self.memory[identifier] for identifier in ids),
+            seen_obstacles=tuple([memory[identifier] for identifier in ids]),
             seen_obstacle_ids=ids,
         )
+
+    def _preview_offsets(self, preview_time_s: float, preview_count: int) -> np.ndarray:
+        """t̂·(1..p), computed once per (t̂, p): the mode's values, the same every step (read-only)."""
+        key = (type(preview_time_s), preview_time_s, preview_count)
+        cached = self._offsets
+        if cached is None or cached[0] != key:
+            offsets = preview_time_s * np.arange(1, preview_count + 1, dtype=float)
+            offsets.setflags(write=False)
+            cached = self._offsets = (key, offsets)
+        return cached[1]

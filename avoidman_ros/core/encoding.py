@@ -66,6 +66,13 @@ class PrimitiveRecord:
 def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w) of a rotation matrix, w ≥ 0 (Shepperd's method)."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(rotation, dtype=float).tolist()
+    return np.array(_quaternion_of(m00, m01, m02, m10, m11, m12, m20, m21, m22))
+
+
+def _quaternion_of(
+    m00: float, m01: float, m02: float, m10: float, m11: float, m12: float, m20: float, m21: float, m22: float
+) -> tuple[float, float, float, float]:
+    """:func:`rotation_to_quaternion` of the matrix's nine floats (row-major), as floats."""
     trace = m00 + m11 + m22
     if trace > 0.0:
         s = 2.0 * math.sqrt(1.0 + trace)
@@ -81,7 +88,7 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
         q = ((m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s)
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     sign = -1.0 if q[3] / norm < 0.0 else 1.0
-    return np.array([sign * (q[0] / norm), sign * (q[1] / norm), sign * (q[2] / norm), sign * (q[3] / norm)])
+    return (sign * (q[0] / norm), sign * (q[1] / norm), sign * (q[2] / norm), sign * (q[3] / norm))
 
 
 def quaternion_to_rotation(quaternion_xyzw: np.ndarray) -> np.ndarray:
@@ -100,6 +107,12 @@ def quaternion_to_rotation(quaternion_xyzw: np.ndarray) -> np.ndarray:
 
 def _rotation_with_z(direction: np.ndarray) -> np.ndarray:
     """A rotation whose third column is the unit ``direction`` (used for approach and normals)."""
+    xx, yx, zx, xy, yy, zy, xz, yz, zz = _rotation_with_z_floats(direction)
+    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+
+
+def _rotation_with_z_floats(direction: np.ndarray) -> tuple[float, ...]:
+    """:func:`_rotation_with_z` as its nine floats, row-major."""
     dx, dy, dz = (float(v) for v in direction)
     norm = math.sqrt(dx * dx + dy * dy + dz * dz)
     zx, zy, zz = dx / norm, dy / norm, dz / norm
@@ -109,7 +122,7 @@ def _rotation_with_z(direction: np.ndarray) -> np.ndarray:
     norm = math.sqrt(xx * xx + xy * xy + xz * xz)
     xx, xy, xz = xx / norm, xy / norm, xz / norm
     yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx  # z × x
-    return np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+    return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
 
 
 def _triple(values: np.ndarray) -> tuple[float, float, float]:
@@ -194,7 +207,38 @@ def round_trip_primitive(primitive: Primitive) -> Primitive:
 
 def encode_target(target: HandTarget) -> tuple[np.ndarray, np.ndarray]:
     """Pose form of a hand target: position (3,) and quaternion (x, y, z, w) whose z axis is the approach."""
-    return np.array(target.position_m, dtype=float), rotation_to_quaternion(_rotation_with_z(target.approach))
+    return np.array(target.position_m, dtype=float), np.array(approach_quaternion(target.approach))
+
+
+#: Quaternion of :func:`encode_target` by the exact approach (its bytes). A pure function of the
+#: approach's three floats, and a trajectory has one approach per segment: a handful of entries.
+_APPROACH_QUATERNIONS: dict[bytes, tuple[float, float, float, float]] = {}
+_APPROACH_QUATERNIONS_MAX = 4096
+
+
+def approach_quaternion(approach: np.ndarray) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) of :func:`encode_target` for an approach, as floats (memoised)."""
+    # Keyed on the bytes, not the float values: −0.0 == 0.0 but may give another quaternion.
+    key = np.asarray(approach, dtype=float).tobytes()
+    quaternion = _APPROACH_QUATERNIONS.get(key)
+    if quaternion is None:
+        # The floats rotation_to_quaternion(_rotation_with_z(approach)) computes, without the
+        # two arrays between them (the matrix's tolist() gives back exactly these floats).
+        quaternion = _quaternion_of(*_rotation_with_z_floats(approach))
+        if len(_APPROACH_QUATERNIONS) >= _APPROACH_QUATERNIONS_MAX:
+            _APPROACH_QUATERNIONS.clear()
+        _APPROACH_QUATERNIONS[key] = quaternion
+    return quaternion
+
+
+def encode_target_floats(target: HandTarget) -> tuple[float, ...]:
+    """:func:`encode_target` as the seven floats (x, y, z, qx, qy, qz, qw) of a geometry_msgs/Pose."""
+    position = target.position_m
+    if type(position) is np.ndarray and position.dtype == np.float64:
+        values = position.tolist()  # the same floats as iterating np.array(position, dtype=float)
+    else:
+        values = np.array(position, dtype=float).tolist()
+    return (*values, *approach_quaternion(target.approach))
 
 
 def decode_target(position_m: np.ndarray, quaternion_xyzw: np.ndarray) -> HandTarget:
@@ -202,10 +246,25 @@ def decode_target(position_m: np.ndarray, quaternion_xyzw: np.ndarray) -> HandTa
     return HandTarget(np.array(position_m, dtype=float), quaternion_to_rotation(np.asarray(quaternion_xyzw))[:, 2].copy())
 
 
+def decode_target_floats(x_m: float, y_m: float, z_m: float, qx: float, qy: float, qz: float, qw: float) -> HandTarget:
+    """:func:`decode_target` from the pose's seven floats, bit for bit.
+
+    Only the rotation's third column (the approach) is needed, and these are the same operations
+    :func:`quaternion_to_rotation` performs for it; the planner decodes every future target of
+    every step this way, without the 3 × 3 matrix.
+    """
+    x, y, z, w = float(qx), float(qy), float(qz), float(qw)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    approach = np.array([2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)])
+    return HandTarget(np.array([float(x_m), float(y_m), float(z_m)]), approach)
+
+
 #: Approach after the Pose round trip, by the exact approach before it. The position crosses
 #: unchanged and the approach's round trip is a pure function of its three floats; a trajectory
-#: has one approach per segment, so this stays a handful of entries (bounded anyway).
-_ROUND_TRIPPED_APPROACHES: dict[bytes, tuple[float, float, float]] = {}
+#: has one approach per segment, so this stays a handful of entries (bounded anyway). Kept as
+#: read-only arrays: each received target gets a copy (cheaper than an array from floats).
+_ROUND_TRIPPED_APPROACHES: dict[bytes, np.ndarray] = {}
 _ROUND_TRIPPED_APPROACHES_MAX = 4096
 
 
@@ -215,11 +274,12 @@ def round_trip_target(target: HandTarget) -> HandTarget:
     key = np.asarray(target.approach, dtype=float).tobytes()
     received = _ROUND_TRIPPED_APPROACHES.get(key)
     if received is None:
-        received = tuple(decode_target(*encode_target(target)).approach.tolist())
+        received = np.array(decode_target(*encode_target(target)).approach.tolist())
+        received.setflags(write=False)
         if len(_ROUND_TRIPPED_APPROACHES) >= _ROUND_TRIPPED_APPROACHES_MAX:
             _ROUND_TRIPPED_APPROACHES.clear()
         _ROUND_TRIPPED_APPROACHES[key] = received
-    return HandTarget(np.array(target.position_m, dtype=float), np.array(received))
+    return HandTarget(np.array(target.position_m, dtype=float), received.copy())
 
 
 def time_to_nanoseconds(time_s: float) -> int:

@@ -109,13 +109,22 @@ def compute_offline_path(scenario: Scenario, robot: Robot) -> PlannedPath:
     return planner.compute_path(times, targets, scenario.world.compute_obstacles, scenario.initial_q_rad)
 
 
-def round_trip_measurement(measurement: Measurement) -> Measurement:
-    """The measurement as the planner node receives it (module docstring of core/encoding.py)."""
+def round_trip_measurement(measurement: Measurement, received_obstacles: tuple | None = None) -> Measurement:
+    """The measurement as the planner node receives it (module docstring of core/encoding.py).
+
+    Args:
+        measurement: The camera's measurement.
+        received_obstacles: ``round_trip_primitive`` of every seen obstacle when the caller
+            already has them (:class:`MeasurementStage` memoises them); computed here if None.
+    """
+    if received_obstacles is None:
+        received_obstacles = tuple([encoding.round_trip_primitive(p) for p in measurement.seen_obstacles])
+    round_trip_target = encoding.round_trip_target
     return Measurement(
         time_s=measurement.time_s,
         future_times_s=measurement.future_times_s,
-        future_targets=[None if t is None else encoding.round_trip_target(t) for t in measurement.future_targets],
-        seen_obstacles=tuple(encoding.round_trip_primitive(p) for p in measurement.seen_obstacles),
+        future_targets=[None if t is None else round_trip_target(t) for t in measurement.future_targets],
+        seen_obstacles=received_obstacles,
         seen_obstacle_ids=measurement.seen_obstacle_ids,
     )
 
@@ -241,6 +250,12 @@ class MeasurementStage:
         self.camera: CameraWindow = scenario.build_camera(seed)
         self.preview_time_s: float = parameters.preview_time_s
         self.preview_count: int = parameters.preview_count
+        # The last seen obstacles and their round trips. The camera reports the same primitive
+        # objects step after step (static obstacles, remembered poses), and primitives are
+        # immutable, so an object's round trip is reused while it is the same object; holding
+        # the objects here keeps their ids from being reused.
+        self._seen: tuple = ()
+        self._received: tuple = ()
 
     def compute(self, time_s: float, q: np.ndarray) -> Measurement:
         """The measurement at t as the planner node receives it."""
@@ -248,7 +263,17 @@ class MeasurementStage:
         measurement = self.camera.compute_measurement(
             time_s, position, self._scenario.trajectory, self._scenario.world, self.preview_time_s, self.preview_count
         )
-        return round_trip_measurement(measurement)
+        return round_trip_measurement(measurement, self._received_obstacles(measurement.seen_obstacles))
+
+    def _received_obstacles(self, seen: tuple) -> tuple:
+        """``round_trip_primitive`` of each seen obstacle, reusing last step's for the same objects."""
+        last = self._seen
+        if len(seen) == len(last) and all(a is b for a, b in zip(seen, last)):
+            return self._received
+        previous = {id(primitive): received for primitive, received in zip(last, self._received)}
+        received = tuple([encoding.round_trip_primitive(p) if id(p) not in previous else previous[id(p)] for p in seen])
+        self._seen, self._received = seen, received
+        return received
 
 
 class PlanningStage:

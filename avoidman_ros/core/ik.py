@@ -300,6 +300,35 @@ def _planar_configurations(
     return q_raw
 
 
+#: ``q_reference`` argument of :func:`_planar_solutions` without a reference (replaced there).
+_NO_REFERENCE = np.zeros((1, 0))
+
+
+@kernel
+def _planar_solutions(
+    parameters: np.ndarray,
+    phi_last: np.ndarray,
+    q_n: np.ndarray,
+    angle_r: np.ndarray,
+    angle_elbow: np.ndarray,
+    reachable: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    q_reference: np.ndarray,
+    has_reference: bool,
+    tolerance: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_planar_configurations` then :func:`_finalise_configurations`, in one call.
+
+    The GA solves one batch per period; one dispatch instead of two, and no raw array handed
+    back to Python in between (the same operations, so the same bits).
+    """
+    q_raw = _planar_configurations(parameters, phi_last, q_n, angle_r, angle_elbow)
+    if not has_reference:
+        q_reference = q_raw
+    return _finalise_configurations(q_raw, reachable, lower, upper, q_reference, has_reference, tolerance)
+
+
 class RedundancyParametrization(abc.ABC):
     """Map (continuous redundancy parameters, discrete branch) to configurations reaching a target.
 
@@ -461,23 +490,26 @@ class RedundancyParametrization(abc.ABC):
         """
         q_raw = np.ascontiguousarray(q_raw, dtype=float)
         has_reference = q_reference is not None
-        reference = q_raw
-        if has_reference:
-            # A reference broadcast from one row is passed as that row (no B × n copy).
-            reference = np.asarray(q_reference, dtype=float)
-            if reference.ndim == 2 and reference.shape[0] > 1 and reference.strides[0] == 0:
-                reference = reference[:1]
-            reference = np.ascontiguousarray(reference.reshape(-1, self.nq))
         configurations, feasible, reachable = _finalise_configurations(
             q_raw,
             np.ascontiguousarray(reachable, dtype=bool),
             self.lower_limits_rad,
             self.upper_limits_rad,
-            reference,
+            self._reference_rows(q_reference) if has_reference else q_raw,
             has_reference,
             LIMIT_TOLERANCE_RAD,
         )
         return IKSolution(configurations=configurations, feasible=feasible, reachable=reachable)
+
+    def _reference_rows(self, q_reference: np.ndarray) -> np.ndarray:
+        """The IK reference as the ``(B, n)`` or ``(1, n)`` (shared) rows the kernels take.
+
+        A reference broadcast from one row is passed as that row (no B × n copy).
+        """
+        reference = np.asarray(q_reference, dtype=float)
+        if reference.ndim == 2 and reference.shape[0] > 1 and reference.strides[0] == 0:
+            reference = reference[:1]
+        return np.ascontiguousarray(reference.reshape(-1, self.nq))
 
 
 def _validate_limits(
@@ -606,8 +638,21 @@ class PlanarRedundancy(RedundancyParametrization):
         )
         q_n = sign * np.arccos(cos_qn)
         angle_elbow = np.arctan2(length_b * np.sin(q_n), length_a + length_b * np.cos(q_n))
-        q_raw = _planar_configurations(parameters, phi_last, q_n, np.arctan2(r[:, 1], r[:, 0]), angle_elbow)
-        return self._finalise(q_raw, reachable, q_reference)
+        has_reference = q_reference is not None
+        configurations, feasible, reachable = _planar_solutions(
+            parameters,
+            phi_last,
+            q_n,
+            np.arctan2(r[:, 1], r[:, 0]),
+            angle_elbow,
+            reachable,
+            self.lower_limits_rad,
+            self.upper_limits_rad,
+            self._reference_rows(q_reference) if has_reference else _NO_REFERENCE,
+            has_reference,
+            LIMIT_TOLERANCE_RAD,
+        )
+        return IKSolution(configurations=configurations, feasible=feasible, reachable=reachable)
 
     def compute_parameters(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Inverse map: parameters are the first n − 2 joints, the branch is the sign of q_n.

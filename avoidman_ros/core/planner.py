@@ -1487,9 +1487,53 @@ def compute_reachable_sequence(
         ) if levels else labels
     use_labels = level_branches is not None
     root_label = int(root_branch) if use_labels else 0
+    return _search_reachable_sequence(
+        root, configurations, offsets, sizes, scores, allowed, steps, labels, use_labels, root_label,
+        hash_joint_count, transition_check, max_transition_checks,
+    )
+
+
+def _search_reachable_sequence(
+    root: np.ndarray,
+    configurations: np.ndarray,
+    offsets: np.ndarray,
+    sizes: list[int],
+    scores: np.ndarray,
+    allowed: np.ndarray,
+    steps: np.ndarray,
+    labels: np.ndarray,
+    use_labels: bool,
+    root_label: int,
+    hash_joint_count: int,
+    transition_check: TransitionCheck | None,
+    max_transition_checks: int | None,
+) -> ReachableSequence:
+    """The search of :func:`compute_reachable_sequence` on its flat, validated arrays.
+
+    The on-line planner gathers its nodes into flat arrays anyway and calls this directly (no
+    per-level lists, conversions and concatenations every period).
+
+    Args:
+        root: ``(n,)`` float64 root configuration.
+        configurations: ``(K, n)`` C-contiguous float64 nodes of all levels, level i in rows
+            ``offsets[i]:offsets[i+1]``.
+        offsets: ``(L + 1,)`` int64, 0 then the cumulative ``sizes``.
+        sizes: Nodes per level.
+        scores: ``(K,)`` float64 node scores.
+        allowed: ``(K,)`` bool: finite score at least the minimum score.
+        steps: ``(L, n)`` float64 largest joint moves into each level.
+        labels: ``(K,)`` int64 branch labels (used with ``use_labels``).
+        use_labels: Whether an edge must join equal labels.
+        root_label: Label of the root.
+        hash_joint_count, transition_check, max_transition_checks: As in
+            :func:`compute_reachable_sequence`.
+    """
+    levels = len(sizes)
+    n = root.shape[0]
+    bounds = offsets.tolist()  # Python ints: slicing and indexing without numpy scalars
 
     def level_slice(level: int) -> slice:
-        return slice(int(offsets[level]), int(offsets[level + 1]))
+        return slice(bounds[level], bounds[level + 1])
 
     # Large levels (the offline planner's) go through the spatial hash; decided once per level
     # since it depends on the node counts and configurations only.
@@ -1505,9 +1549,12 @@ def compute_reachable_sequence(
                 previous, configurations[level_slice(level)][allowed[level_slice(level)]], steps[level], hash_joint_count
             )
             hash_joints_of[level] = joints if joints.size else None
+    all_dense = not any(joints is not None for joints in hash_joints_of)
 
-    values = np.full(configurations.shape[0], -np.inf)  # best total per node, −inf if unreachable
-    back_pointers = np.zeros(configurations.shape[0], dtype=np.int64)
+    # Best total per node (−inf if unreachable) and back pointers: every computed level writes
+    # all its entries (both DP paths), and only computed levels are read.
+    values = np.empty(configurations.shape[0])
+    back_pointers = np.empty(configurations.shape[0], dtype=np.int64)
     verified: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # passable edges
     blocked: list[set[tuple[int, int]]] = [set() for _ in range(levels)]  # failed edges
 
@@ -1545,6 +1592,11 @@ def compute_reachable_sequence(
         """(Re)compute levels start.. (the earlier ones are kept); returns the depth reached."""
         rows = [(level, a, b) for level in range(start, levels) for a, b in sorted(blocked[level])]
         blocked_rows = np.array(rows, dtype=np.int64).reshape(-1, 3) if rows else _NO_BLOCKED_EDGES
+        if all_dense:  # the on-line planner's levels: one kernel call
+            return _run_dense_levels(
+                start, levels, root, configurations, offsets, scores, allowed, steps, root_label, labels,
+                use_labels, blocked_rows, values, back_pointers,
+            )
         level = start
         while level < levels:
             if hash_joints_of[level] is not None:
@@ -1567,7 +1619,7 @@ def compute_reachable_sequence(
     def backtrack(depth: int, index: int) -> list[int]:
         indices = [index]
         for level in range(depth - 1, 0, -1):
-            indices.append(int(back_pointers[offsets[level] + indices[-1]]))
+            indices.append(int(back_pointers[bounds[level] + indices[-1]]))
         return indices[::-1]
 
     def edges_of(indices: list[int]) -> list[tuple[int, int, int]]:
@@ -1592,7 +1644,7 @@ def compute_reachable_sequence(
         if depth == 0:
             return result((), -np.inf)
         final_values = values[level_slice(depth - 1)]
-        best = backtrack(depth, int(np.argmax(final_values)))
+        best = backtrack(depth, int(final_values.argmax()))
         unknown_best = [e for e in edges_of(best) if (e[1], e[2]) not in verified[e[0]]]
         if transition_check is None or not unknown_best:
             return result(best, final_values[best[-1]])
@@ -1619,11 +1671,11 @@ def compute_reachable_sequence(
         # Start and end configurations of the edges: rows of the flat array (the root for level 0).
         starts = np.empty((len(edges), n))
         for row, (level, a, _) in enumerate(edges):
-            starts[row] = root if level == 0 else configurations[offsets[level - 1] + a]
-        finals = configurations[[int(offsets[level]) + b for level, _, b in edges]]
-        passable = np.asarray(transition_check(edge_levels, starts, finals), dtype=bool).reshape(len(edges))
+            starts[row] = root if level == 0 else configurations[bounds[level - 1] + a]
+        finals = configurations[[bounds[level] + b for level, _, b in edges]]
+        passable = np.asarray(transition_check(edge_levels, starts, finals), dtype=bool).reshape(len(edges)).tolist()
         checked += len(edges)
-        rejected += int(np.count_nonzero(~passable))
+        rejected += passable.count(False)
         for (level, previous_index, index), ok in zip(edges, passable):
             (verified if ok else blocked)[level].add((previous_index, index))
         if not any(not ok for edge, ok in zip(edges, passable) if edge in unknown_best):
@@ -2293,22 +2345,125 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             noise = self.rng.normal(0.0, self.local_sample_scale, (len(receivers), count, d))
             injections = np.empty((len(receivers), count + 1, d))
             injections[:, 0] = current_parameters
-            injections[:, 1:] = current_parameters + noise
-            injected_branches = np.repeat(current_branch, count + 1)
+            np.add(current_parameters, noise, out=injections[:, 1:])  # no temporary
+            injected_branches = current_branch.repeat(count + 1)
             for k, i in enumerate(receivers):
                 injected[i] = self.populations[i].inject(injections[k], injected_branches)
 
         size = self.settings.population_size
         counts = [size] * len(visible)
+        # Reachability over the consecutive visible prefix (an invisible target ends the sequence).
+        depth_visible = 0
+        while depth_visible < self.preview_count and future_targets[depth_visible] is not None:
+            depth_visible += 1
+        if visible and self.sequence_nodes == "population" and self.generations_per_period == 1:
+            # The seeds' 1-step GA with every feasible individual a node: the levels 0..depth−1
+            # are the first depth populations of the one batch, so their nodes are a prefix of
+            # the batch's feasible rows, gathered once into the flat arrays the DP works on.
+            solution, amsip, fitness, branches = self._evaluate_populations(visible, targets, counts, q_current, evaluator)
+            feasible = solution.feasible
+            for k, i in enumerate(visible):
+                rows = slice(k * size, (k + 1) * size)
+                peaks[i] = self.populations[i].advance(fitness[rows], feasible[rows], solution.configurations[rows], amsip[rows])
+            keep = np.flatnonzero(feasible[: depth_visible * size])
+            level_bounds = keep.searchsorted(np.arange(depth_visible + 1) * size)
+            node_configurations = solution.configurations[keep]
+            node_scores = amsip[keep]
+            node_labels = branches[keep]
+        else:
+            node_configurations, node_scores, node_labels, level_bounds = self._gather_nodes(
+                visible, targets, counts, q_current, evaluator, injected, peaks, depth_visible
+            )
+        # The IK branch of each node is the one its individual was solved on (no re-derivation).
+        use_labels = not self.allow_branch_changes
+        steps = np.empty((depth_visible, n))
+        steps[:] = self.compute_max_joint_steps(self.preview_time_s)
+        bounds = level_bounds.tolist()
+        sequence = _search_reachable_sequence(
+            np.ascontiguousarray(q_current),
+            node_configurations,
+            level_bounds,
+            [bounds[i + 1] - bounds[i] for i in range(depth_visible)],
+            node_scores,
+            np.isfinite(node_scores) & (node_scores >= 0.0),  # compute_reachable_sequence's minimum_score
+            steps,
+            np.ascontiguousarray(node_labels, dtype=np.int64) if use_labels else np.zeros(node_scores.shape[0], dtype=np.int64),
+            use_labels,
+            int(current_branch[0]) if use_labels else 0,
+            3,  # compute_reachable_sequence's hash_joint_count (these levels are always dense)
+            self.make_transition_check(evaluator),
+            self.max_transition_checks,
+        )
+        self.last_sequence = sequence
+
+        # Rows past the chosen sequence hold its last row, or the current configuration.
+        depth = sequence.depth
+        output_configurations = np.empty((self.preview_count, n))
+        output_amsip = np.full(self.preview_count, -np.inf)
+        valid = np.zeros(self.preview_count, dtype=bool)
+        if depth:
+            nodes = [bounds[i] + index for i, index in enumerate(sequence.indices)]
+            output_configurations[:depth] = node_configurations[nodes]
+            output_amsip[:depth] = node_scores[nodes]
+            valid[:depth] = True
+            output_configurations[depth:] = node_configurations[nodes[-1]]
+        else:
+            output_configurations[:] = q_current
+        return PlannerOutput(
+            time_s=float(time_s),
+            future_times_s=self.compute_future_times(time_s),
+            configurations=output_configurations,
+            amsip=output_amsip,
+            valid=valid,
+            peaks=peaks,
+        )
+
+    def _evaluate_populations(
+        self,
+        visible: list[int],
+        targets: list[HandTarget],
+        counts: list[int],
+        q_current: np.ndarray,
+        evaluator: AmsipEvaluator,
+    ) -> tuple[IKSolution, np.ndarray, np.ndarray, np.ndarray]:
+        """One batched IK + AMSIP call for the current individuals of all visible populations.
+
+        Returns:
+            Tuple ``(ik_solution, amsip, fitness, branches)`` of the batch (population k of
+            ``visible`` in rows k·P..(k+1)·P−1): fitness = AMSIP where IK-feasible, else 0.
+        """
+        parameters = np.concatenate([self.populations[i].parameters for i in visible], axis=0)
+        branches = np.concatenate([self.populations[i].branches for i in visible])
+        # One batched IK + AMSIP call for all visible populations (performance, DESIGN.md).
+        solution, amsip = self.compute_candidates(targets, parameters, branches, counts, q_current, evaluator)
+        return solution, amsip, np.where(solution.feasible, amsip, 0.0), branches
+
+    def _gather_nodes(
+        self,
+        visible: list[int],
+        targets: list[HandTarget],
+        counts: list[int],
+        q_current: np.ndarray,
+        evaluator: AmsipEvaluator,
+        injected: dict[int, np.ndarray],
+        peaks: list[list[Peak]],
+        depth_visible: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The generations of a period and the DP nodes of the visible prefix, the general way.
+
+        For several generations per period or ``sequence_nodes == "peaks"``; sets ``peaks``.
+
+        Returns:
+            Tuple ``(configurations (K, n), scores (K,), branches (K,), level bounds
+            (depth_visible + 1,) int64)``: the nodes of level i are rows ``bounds[i]:bounds[i+1]``.
+        """
+        n = self.robot.nq
+        size = self.settings.population_size
         node_configurations: dict[int, list[np.ndarray]] = {i: [] for i in visible}
         node_scores: dict[int, list[np.ndarray]] = {i: [] for i in visible}
         node_branches: dict[int, list[np.ndarray]] = {i: [] for i in visible}  # IK branch of each node
         for generation in range(self.generations_per_period if visible else 0):
-            parameters = np.concatenate([self.populations[i].parameters for i in visible], axis=0)
-            branches = np.concatenate([self.populations[i].branches for i in visible])
-            # One batched IK + AMSIP call for all visible populations (performance, DESIGN.md).
-            solution, amsip = self.compute_candidates(targets, parameters, branches, counts, q_current, evaluator)
-            fitness = np.where(solution.feasible, amsip, 0.0)
+            solution, amsip, fitness, branches = self._evaluate_populations(visible, targets, counts, q_current, evaluator)
             if self.sequence_nodes == "population":
                 # Every feasible individual is a node: one gather for all populations, then the
                 # rows of population k are a slice of it (keep is sorted).
@@ -2331,10 +2486,6 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
                 node_scores[i].append(amsip[rows][keep])
                 node_branches[i].append(branches[rows][keep])
 
-        # Reachability over the consecutive visible prefix (an invisible target ends the sequence).
-        depth_visible = 0
-        while depth_visible < self.preview_count and future_targets[depth_visible] is not None:
-            depth_visible += 1
         level_configurations, level_scores, level_branches = [], [], []
         for i in range(depth_visible):
             configurations = node_configurations[i]
@@ -2344,42 +2495,18 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
                 configurations = configurations + [np.array([peak.configuration for peak in peaks[i]]).reshape(-1, n)]
                 scores = scores + [np.array([peak.amsip for peak in peaks[i]], dtype=float)]
                 node_branch = node_branch + [np.array([peak.branch for peak in peaks[i]], dtype=int)]
-            # One generation per period (the seeds'): a single array per level, used as it is.
-            level_configurations.append(configurations[0] if len(configurations) == 1 else np.concatenate(configurations))
-            level_scores.append(scores[0] if len(scores) == 1 else np.concatenate(scores))
-            level_branches.append(node_branch[0] if len(node_branch) == 1 else np.concatenate(node_branch))
-        # The IK branch of each node is the one its individual was solved on (no re-derivation).
-        root_branch = None if self.allow_branch_changes else int(current_branch[0])
-        sequence = compute_reachable_sequence(
-            q_current,
-            level_configurations,
-            level_scores,
-            self.compute_max_joint_steps(self.preview_time_s),
-            transition_check=self.make_transition_check(evaluator),
-            max_transition_checks=self.max_transition_checks,
-            root_branch=root_branch,
-            level_branches=None if self.allow_branch_changes else level_branches,
-        )
-        self.last_sequence = sequence
-
-        output_configurations = np.empty((self.preview_count, n))
-        output_amsip = np.full(self.preview_count, -np.inf)
-        valid = np.zeros(self.preview_count, dtype=bool)
-        held = q_current
-        for i in range(self.preview_count):
-            if i < sequence.depth:
-                node = sequence.indices[i]
-                held = level_configurations[i][node]
-                output_amsip[i] = level_scores[i][node]
-                valid[i] = True
-            output_configurations[i] = held
-        return PlannerOutput(
-            time_s=float(time_s),
-            future_times_s=self.compute_future_times(time_s),
-            configurations=output_configurations,
-            amsip=output_amsip,
-            valid=valid,
-            peaks=peaks,
+            level_configurations.append(np.concatenate(configurations).reshape(-1, n))
+            level_scores.append(np.concatenate(scores).astype(float, copy=False))
+            level_branches.append(np.concatenate(node_branch).astype(np.int64, copy=False))
+        sizes = [c.shape[0] for c in level_configurations]
+        level_bounds = np.array([0, *itertools.accumulate(sizes)], dtype=np.int64)
+        if not depth_visible:
+            return np.zeros((0, n)), np.zeros(0), np.zeros(0, dtype=np.int64), level_bounds
+        return (
+            np.concatenate(level_configurations, axis=0),
+            np.concatenate(level_scores),
+            np.concatenate(level_branches),
+            level_bounds,
         )
 
 

@@ -19,10 +19,12 @@ deserialisation, so the result never depends on which decoder ran.
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+import numpy as np
 from rclpy.serialization import deserialize_message
 
 #: Encapsulation header of little-endian classic CDR (representation id 0x0001).
@@ -33,6 +35,10 @@ _INT32_PAIR = struct.Struct("<iI")
 _THREE_INT32 = struct.Struct("<iii")
 _SEVEN_DOUBLES = struct.Struct("<7d")
 _THREE_DOUBLES = struct.Struct("<3d")
+_FOUR_DOUBLES = struct.Struct("<4d")
+_CLOCK = struct.Struct("<4siI")
+#: A NamedTuple view from a tuple of its fields, without the view's Python-level __new__.
+_new = tuple.__new__
 
 
 class Stamp(NamedTuple):
@@ -273,27 +279,128 @@ def _parse_marker_array(reader: _Reader) -> MarkerArrayView:
     return MarkerArrayView(tuple(_decode_marker(reader) for _ in range(reader.uint32())))
 
 
-def _parse_path(reader: _Reader) -> PathView:
-    header = reader.header()
+# The per-step messages (joint states, paths, trajectories) are parsed by straight-line code on
+# the payload with a running offset rather than through _Reader's methods: a 7-joint state is
+# some 30 reads, and a Python method call (with its own align call) per read was most of the
+# decoding time. Same checks, so the same buffers fall back to rclpy.
+
+_DOUBLE_LAYOUTS: dict[int, struct.Struct] = {}
+
+
+def _payload(data: bytes) -> memoryview:
+    """The payload after the encapsulation header (ValueError unless little-endian classic CDR)."""
+    if data[:2] != CDR_LE:
+        raise ValueError("not little-endian classic CDR")
+    return memoryview(data)[4:]
+
+
+def _read_string(payload: memoryview, offset: int, end: int) -> tuple[str, int]:
+    """The string at ``offset`` (aligned here) and the offset after it."""
+    offset += -offset % 4
+    (length,) = _UINT32.unpack_from(payload, offset)
+    offset += 4
+    if length == 0 or offset + length > end or payload[offset + length - 1] != 0:
+        raise ValueError("malformed CDR string")
+    return str(payload[offset:offset + length - 1], "utf-8"), offset + length
+
+
+def _read_strings(payload: memoryview, offset: int, end: int) -> tuple[tuple[str, ...], int]:
+    """The string sequence at ``offset`` and the offset after it (:func:`_read_string` inlined)."""
+    offset += -offset % 4
+    (count,) = _UINT32.unpack_from(payload, offset)
+    offset += 4
+    texts = []
+    for _ in range(count):
+        offset += -offset % 4
+        (length,) = _UINT32.unpack_from(payload, offset)
+        offset += 4
+        if length == 0 or offset + length > end or payload[offset + length - 1] != 0:
+            raise ValueError("malformed CDR string")
+        texts.append(str(payload[offset:offset + length - 1], "utf-8"))
+        offset += length
+    return tuple(texts), offset
+
+
+def _read_doubles(payload: memoryview, offset: int, end: int) -> tuple[tuple[float, ...], int]:
+    """The float64 sequence at ``offset`` and the offset after it."""
+    offset += -offset % 4
+    (count,) = _UINT32.unpack_from(payload, offset)
+    offset += 4
+    if not count:
+        return (), offset
+    offset += -offset % 8
+    if offset + 8 * count > end:
+        raise ValueError("CDR buffer too short")
+    layout = _DOUBLE_LAYOUTS.get(count)
+    if layout is None:
+        layout = struct.Struct(f"<{count}d")
+        if len(_DOUBLE_LAYOUTS) < 256:
+            _DOUBLE_LAYOUTS[count] = layout
+    return layout.unpack_from(payload, offset), offset + 8 * count
+
+
+def _parse_path(payload: memoryview) -> PathView:
+    # The views built with tuple.__new__: a NamedTuple's own __new__ is a Python function, and a
+    # four-pose path has 27 of them (half the decoding time).
+    end = len(payload)
+    stamp = _new(Stamp, _INT32_PAIR.unpack_from(payload, 0))
+    frame_id, offset = _read_string(payload, 8, end)
+    offset += -offset % 4
+    (count,) = _UINT32.unpack_from(payload, offset)
+    offset += 4
     poses = []
-    for _ in range(reader.uint32()):
-        pose_header = reader.header()
-        poses.append(PoseStampedView(pose_header, reader.pose()))
-    return PathView(header, tuple(poses))
+    for _ in range(count):
+        offset += -offset % 4
+        pose_stamp = _new(Stamp, _INT32_PAIR.unpack_from(payload, offset))
+        pose_frame, offset = _read_string(payload, offset + 8, end)
+        offset += -offset % 8
+        position = _new(Vector, _THREE_DOUBLES.unpack_from(payload, offset))
+        orientation = _new(QuaternionView, _FOUR_DOUBLES.unpack_from(payload, offset + 24))
+        offset += 56
+        poses.append(_new(PoseStampedView, (_new(HeaderView, (pose_stamp, pose_frame)), _new(PoseView, (position, orientation)))))
+    return _new(PathView, (_new(HeaderView, (stamp, frame_id)), tuple(poses)))
 
 
-def _parse_joint_state(reader: _Reader) -> JointStateView:
-    return JointStateView(reader.header(), reader.strings(), reader.double_sequence(), reader.double_sequence(), reader.double_sequence())
+def _parse_joint_state(payload: memoryview) -> JointStateView:
+    end = len(payload)
+    sec, nanosec = _INT32_PAIR.unpack_from(payload, 0)
+    frame_id, offset = _read_string(payload, 8, end)
+    names, offset = _read_strings(payload, offset, end)
+    position, offset = _read_doubles(payload, offset, end)
+    velocity, offset = _read_doubles(payload, offset, end)
+    effort, offset = _read_doubles(payload, offset, end)
+    return _new(JointStateView, (_new(HeaderView, (_new(Stamp, (sec, nanosec)), frame_id)), names, position, velocity, effort))
 
 
-def _parse_joint_trajectory(reader: _Reader) -> JointTrajectoryView:
-    header = reader.header()
-    names = reader.strings()
+def _parse_joint_trajectory(payload: memoryview) -> JointTrajectoryView:
+    end = len(payload)
+    sec, nanosec = _INT32_PAIR.unpack_from(payload, 0)
+    frame_id, offset = _read_string(payload, 8, end)
+    names, offset = _read_strings(payload, offset, end)
+    offset += -offset % 4
+    (count,) = _UINT32.unpack_from(payload, offset)
+    offset += 4
     points = []
-    for _ in range(reader.uint32()):
-        positions, velocities, accelerations, effort = (reader.double_sequence() for _ in range(4))
-        points.append(TrajectoryPointView(positions, velocities, accelerations, effort, DurationView(*reader.stamp())))
-    return JointTrajectoryView(header, names, tuple(points))
+    for _ in range(count):
+        positions, offset = _read_doubles(payload, offset, end)
+        velocities, offset = _read_doubles(payload, offset, end)
+        accelerations, offset = _read_doubles(payload, offset, end)
+        effort, offset = _read_doubles(payload, offset, end)
+        offset += -offset % 4
+        duration_sec, duration_nanosec = _INT32_PAIR.unpack_from(payload, offset)
+        offset += 8
+        duration = _new(DurationView, (duration_sec, duration_nanosec))
+        points.append(_new(TrajectoryPointView, (positions, velocities, accelerations, effort, duration)))
+    return _new(JointTrajectoryView, (_new(HeaderView, (_new(Stamp, (sec, nanosec)), frame_id)), names, tuple(points)))
+
+
+def _decode_payload(data: bytes, message_type: Any, parse: Any) -> Any:
+    """``parse(payload)``, or rclpy's message where the bytes are not little-endian classic CDR
+    (or do not parse): :func:`_decode` for the straight-line parsers."""
+    try:
+        return parse(_payload(data))
+    except (ValueError, struct.error, UnicodeDecodeError, IndexError):
+        return deserialize_message(data, message_type)
 
 
 def decode_marker_array(data: bytes, message_type: Any) -> Any:
@@ -311,17 +418,17 @@ def decode_marker_array(data: bytes, message_type: Any) -> Any:
 
 def decode_path(data: bytes, message_type: Any) -> Any:
     """A serialized nav_msgs/Path as a :class:`PathView` (fallback: rclpy's message)."""
-    return _decode(data, message_type, _parse_path)
+    return _decode_payload(data, message_type, _parse_path)
 
 
 def decode_joint_state(data: bytes, message_type: Any) -> Any:
     """A serialized sensor_msgs/JointState as a :class:`JointStateView` (fallback: rclpy's message)."""
-    return _decode(data, message_type, _parse_joint_state)
+    return _decode_payload(data, message_type, _parse_joint_state)
 
 
 def decode_joint_trajectory(data: bytes, message_type: Any) -> Any:
     """A serialized trajectory_msgs/JointTrajectory as a :class:`JointTrajectoryView` (fallback: rclpy's)."""
-    return _decode(data, message_type, _parse_joint_trajectory)
+    return _decode_payload(data, message_type, _parse_joint_trajectory)
 
 
 def decoder_for(message_type: Any) -> Any:
@@ -333,8 +440,8 @@ def decoder_for(message_type: Any) -> Any:
         "visualization_msgs/msg/MarkerArray": decode_marker_array,
     }
     name = f"{message_type.__module__.split('.')[0]}/msg/{message_type.__name__}"
-    decode = decoders[name]
-    return lambda data: decode(data, message_type)
+    # A partial, not a lambda: called once per message, and a C-level call saves a Python frame.
+    return functools.partial(decoders[name], message_type=message_type)
 
 
 def subscribe(node: Any, message_type: Any, topic: str, callback: Any, qos: Any) -> Any:
@@ -393,33 +500,173 @@ class _Writer:
             self.doubles(values)
 
 
+# The fixed-shape messages are packed by one precompiled struct.Struct per shape (string lengths,
+# sequence lengths): a node publishes the same shape step after step, and one C-level pack of a
+# flat argument list costs a fraction of the _Writer's dozens of tiny aligned appends. The
+# layouts put the same zero padding where _Writer aligns, so the bytes are the same.
+
+#: The encapsulation header, packed as the first field of every layout.
+_ENCAPSULATION = CDR_LE + b"\x00\x00"
+_NS_PER_S = 1_000_000_000
+
+
+class _Layout:
+    """The struct format of a fixed-shape CDR payload, built field by field like :class:`_Writer`."""
+
+    __slots__ = ("codes", "offset")
+
+    def __init__(self) -> None:
+        self.codes = ["<4s"]  # the encapsulation header, then fields with explicit "x" padding
+        self.offset = 0  # payload offset (alignment is relative to the end of the header)
+
+    def field(self, code: str, size: int, alignment: int) -> None:
+        padding = -self.offset % alignment
+        if padding:
+            self.codes.append(f"{padding}x")
+        self.codes.append(code)
+        self.offset += padding + size
+
+    def uint32(self) -> None:
+        self.field("I", 4, 4)
+
+    def stamp(self) -> None:
+        self.field("iI", 8, 4)
+
+    def string(self, size: int) -> None:
+        """A string of ``size`` bytes with its NUL (packed from the bytes without it: "s" pads the NUL)."""
+        self.uint32()
+        self.field(f"{size}s", size, 1)
+
+    def double_sequence(self, count: int) -> None:
+        self.uint32()
+        if count:
+            self.field(f"{count}d", 8 * count, 8)
+
+    def build(self) -> struct.Struct:
+        return struct.Struct("".join(self.codes))
+
+
+_LAYOUTS: dict[tuple, struct.Struct] = {}
+_LAYOUTS_MAX = 1024
+
+
+def _cached_layout(key: tuple, build: Any) -> struct.Struct:
+    """The layout of shape ``key``, built by ``build(_Layout())`` the first time (bounded cache)."""
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        builder = _Layout()
+        build(builder)
+        layout = builder.build()
+        if len(_LAYOUTS) >= _LAYOUTS_MAX:
+            _LAYOUTS.clear()
+        _LAYOUTS[key] = layout
+    return layout
+
+
+_ENCODED_STRINGS: dict[tuple[str, ...], tuple[tuple[int, ...], tuple[Any, ...]]] = {}
+_ENCODED_STRINGS_MAX = 1024
+
+
+def _encoded_strings(texts: Sequence[str]) -> tuple[tuple[int, ...], tuple[Any, ...]]:
+    """(sizes with the NUL, the flat (size, bytes) arguments) of a string sequence (memoised:
+    joint names are the same every step)."""
+    key = tuple(texts)
+    cached = _ENCODED_STRINGS.get(key)
+    if cached is None:
+        encoded = [text.encode("utf-8") for text in key]
+        sizes = tuple(len(data) + 1 for data in encoded)
+        cached = (sizes, tuple(value for size, data in zip(sizes, encoded) for value in (size, data)))
+        if len(_ENCODED_STRINGS) >= _ENCODED_STRINGS_MAX:
+            _ENCODED_STRINGS.clear()
+        _ENCODED_STRINGS[key] = cached
+    return cached
+
+
+def _floats(values: Sequence[float]) -> list[float]:
+    """``[float(v) for v in values]``; a 1-D float array's tolist() gives the same floats, faster."""
+    if type(values) is np.ndarray and values.ndim == 1 and values.dtype.kind == "f":
+        return values.tolist()
+    return [float(v) for v in values]
+
+
 def encode_joint_state(time_ns: int, names: Sequence[str], position: Sequence[float] | None, velocity: Sequence[float] | None) -> bytes:
     """sensor_msgs/JointState (empty frame id, no effort), as :func:`messages.joint_state` builds it."""
-    writer = _Writer()
-    writer.header(time_ns, "")
-    writer.strings(names)
-    writer.double_sequence(() if position is None else [float(v) for v in position])
-    writer.double_sequence(() if velocity is None else [float(v) for v in velocity])
-    writer.double_sequence(())
-    return bytes(writer.data)
+    sizes, name_arguments = _encoded_strings(names)
+    positions = [] if position is None else _floats(position)
+    velocities = [] if velocity is None else _floats(velocity)
+
+    def build(layout: _Layout) -> None:
+        layout.stamp()
+        layout.string(1)  # frame_id ""
+        layout.uint32()
+        for size in sizes:
+            layout.string(size)
+        layout.double_sequence(len(positions))
+        layout.double_sequence(len(velocities))
+        layout.double_sequence(0)  # effort
+
+    layout = _cached_layout(("joint_state", sizes, len(positions), len(velocities)), build)
+    return layout.pack(
+        _ENCAPSULATION, *divmod(time_ns, _NS_PER_S), 1, b"", len(sizes), *name_arguments,
+        len(positions), *positions, len(velocities), *velocities, 0,
+    )
 
 
 def encode_joint_trajectory(time_ns: int, frame_id: str, names: Sequence[str], offsets_ns: Sequence[int], configurations: Sequence[Sequence[float]]) -> bytes:
     """trajectory_msgs/JointTrajectory: one point per configuration, positions and time_from_start only."""
-    writer = _Writer()
-    writer.header(time_ns, frame_id)
-    writer.strings(names)
-    writer.uint32(len(configurations))
+    (frame_size,), frame_arguments = _encoded_strings((frame_id,))
+    sizes, name_arguments = _encoded_strings(names)
+    arguments = [_ENCAPSULATION, *divmod(time_ns, _NS_PER_S), *frame_arguments, len(sizes), *name_arguments, len(configurations)]
+    counts = []
     for offset_ns, configuration in zip(offsets_ns, configurations, strict=True):
-        writer.double_sequence([float(v) for v in configuration])
-        for _ in range(3):  # velocities, accelerations, effort
-            writer.double_sequence(())
-        writer.stamp(int(offset_ns))
-    return bytes(writer.data)
+        values = _floats(configuration)
+        counts.append(len(values))
+        arguments.append(len(values))
+        arguments += values
+        arguments += (0, 0, 0)  # velocities, accelerations, effort: empty
+        arguments += divmod(int(offset_ns), _NS_PER_S)
+
+    def build(layout: _Layout) -> None:
+        layout.stamp()
+        layout.string(frame_size)
+        layout.uint32()
+        for size in sizes:
+            layout.string(size)
+        layout.uint32()
+        for count in counts:
+            layout.double_sequence(count)
+            for _ in range(3):
+                layout.double_sequence(0)
+            layout.stamp()
+
+    return _cached_layout(("joint_trajectory", frame_size, sizes, tuple(counts)), build).pack(*arguments)
 
 
 def encode_path(time_ns: int, frame_id: str, poses: Sequence[tuple[int, Sequence[float]]]) -> bytes:
     """nav_msgs/Path of (stamp ns, (x, y, z, qx, qy, qz, qw)) poses, every pose in ``frame_id``."""
+    (frame_size,), frame_arguments = _encoded_strings((frame_id,))
+    arguments = [_ENCAPSULATION, *divmod(time_ns, _NS_PER_S), *frame_arguments, len(poses)]
+    for stamp_ns, pose in poses:
+        if len(pose) != 7:
+            return _encode_path_generic(time_ns, frame_id, poses)
+        arguments += divmod(int(stamp_ns), _NS_PER_S)
+        arguments += frame_arguments
+        arguments += pose if type(pose) is tuple else _floats(pose)
+
+    def build(layout: _Layout) -> None:
+        layout.stamp()
+        layout.string(frame_size)
+        layout.uint32()
+        for _ in poses:
+            layout.stamp()
+            layout.string(frame_size)
+            layout.field("7d", 56, 8)
+
+    return _cached_layout(("path", frame_size, len(poses)), build).pack(*arguments)
+
+
+def _encode_path_generic(time_ns: int, frame_id: str, poses: Sequence[tuple[int, Sequence[float]]]) -> bytes:
+    """:func:`encode_path` for poses of any length (not a geometry_msgs/Pose: kept as it was)."""
     writer = _Writer()
     writer.header(time_ns, frame_id)
     writer.uint32(len(poses))
@@ -463,30 +710,36 @@ def marker_offsets(data: bytes) -> list[tuple[int, int]]:
 def patch_markers(data: bytes, offsets: Sequence[tuple[int, int]], time_ns: int, positions: Sequence[Sequence[float]] | None = None) -> bytes:
     """``data`` with every marker's stamp set to ``time_ns`` (and position i to ``positions[i]``)."""
     copy = bytearray(data)
+    sec, nanosec = time_ns // 1_000_000_000, time_ns % 1_000_000_000
+    pack_stamp, pack_position = _INT32_PAIR.pack_into, _THREE_DOUBLES.pack_into
     for index, (stamp, pose) in enumerate(offsets):
-        _INT32_PAIR.pack_into(copy, stamp, time_ns // 1_000_000_000, time_ns % 1_000_000_000)
+        pack_stamp(copy, stamp, sec, nanosec)
         if positions is not None:
-            _THREE_DOUBLES.pack_into(copy, pose, *(float(v) for v in positions[index]))
+            pack_position(copy, pose, *_floats(positions[index]))
     return bytes(copy)
 
 
 def encode_clock(time_ns: int) -> bytes:
     """rosgraph_msgs/Clock."""
-    writer = _Writer()
-    writer.stamp(time_ns)
-    return bytes(writer.data)
+    return _CLOCK.pack(_ENCAPSULATION, *divmod(time_ns, _NS_PER_S))
 
 
 def encode_vector(label: str, values: Sequence[float]) -> bytes:
     """std_msgs/Float64MultiArray of one dimension ``label`` (size = stride = len(values), offset 0)."""
-    writer = _Writer()
-    writer.uint32(1)  # layout.dim: one MultiArrayDimension
-    writer.string(label)
-    writer.uint32(len(values))
-    writer.uint32(len(values))
-    writer.uint32(0)  # layout.data_offset
-    writer.double_sequence([float(v) for v in values])
-    return bytes(writer.data)
+    (label_size,), label_arguments = _encoded_strings((label,))
+    data = _floats(values)
+    count = len(data)
+
+    def build(layout: _Layout) -> None:
+        layout.uint32()  # layout.dim: one MultiArrayDimension
+        layout.string(label_size)
+        layout.uint32()  # size
+        layout.uint32()  # stride
+        layout.uint32()  # layout.data_offset
+        layout.double_sequence(count)
+
+    layout = _cached_layout(("vector", label_size, count), build)
+    return layout.pack(_ENCAPSULATION, 1, *label_arguments, count, count, 0, count, *data)
 
 
 class RepeatedMarkerArrays:

@@ -94,7 +94,7 @@ def pose_stamped(time_ns: int, target: HandTarget) -> PoseStamped:
 def target_from_pose(message: PoseStamped) -> HandTarget:
     """Inverse of :func:`pose_stamped`."""
     p, o = message.pose.position, message.pose.orientation
-    return encoding.decode_target(np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w]))
+    return encoding.decode_target_floats(p.x, p.y, p.z, o.x, o.y, o.z, o.w)
 
 
 def target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int], future: Sequence[HandTarget | None]) -> Path:
@@ -217,11 +217,11 @@ def serialized_joint_trajectory(time_ns: int, names: Sequence[str], offsets_s: S
 
 def serialized_target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int], future: Sequence[HandTarget | None]) -> bytes:
     """The CDR bytes of :func:`target_path`."""
-    poses = []
-    for stamp_ns, target in ((time_ns, current), *zip(future_times_ns, future)):
+    # encode_target_floats: the floats of encode_target without its arrays (and memoised quaternion).
+    poses = [(time_ns, encoding.encode_target_floats(current))]
+    for stamp_ns, target in zip(future_times_ns, future):
         if target is not None:
-            position, quaternion = encoding.encode_target(target)
-            poses.append((int(stamp_ns), (*position, *quaternion)))
+            poses.append((int(stamp_ns), encoding.encode_target_floats(target)))
     return cdr.encode_path(time_ns, WORLD_FRAME, poses)
 
 

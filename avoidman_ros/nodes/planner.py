@@ -83,8 +83,8 @@ class PlannerNode(Node):
         self._inputs = graph.StampedInputs(("state", "targets", "obstacles"), wait_timeout_s=self.camera_timeout_s)
         self._last_stamp_ns: int | None = None
         self._cached: list[tuple] = []
-        # The last camera measurement (targets message, obstacles) and its stamps, for a lost camera.
-        self._last_targets: tuple[int, Path] | None = None
+        # The last camera measurement (future targets, obstacles) and its stamps, for a lost camera.
+        self._last_targets: tuple[int, list] | None = None
         self._last_obstacles: tuple[int, tuple] | None = None
         self._halted = False
         # Steady clock: in lockstep sim time stands still while the camera is missing.
@@ -105,7 +105,9 @@ class PlannerNode(Node):
         stamp_ns = messages.time_nanoseconds(message.header.stamp)
         if not self.validator.accept(graph.CAMERA_TARGETS, validation.check_target_path(message) or self._stamp_problem(stamp_ns)):
             return
-        self._inputs.put("targets", stamp_ns, message)
+        # Parsed here, while the camera is still writing its obstacles, not after they arrive.
+        _, future = messages.parse_target_path(message, self.parameters.preview_time_s, self.parameters.preview_count)
+        self._inputs.put("targets", stamp_ns, future)
         self._try_plan()
 
     def _accept_obstacles(self, stamp_ns: int, primitives: tuple) -> None:
@@ -145,7 +147,7 @@ class PlannerNode(Node):
                 level, text = DiagnosticStatus.WARN, f"camera lost: last measurement ({camera_age_s:.3f} s old)"
             # A stale path's previews are indexed by its own stamp, so they stand in for the
             # current previews i = 1..p (off by at most camera_staleness_s in time).
-            _, future = messages.parse_target_path(self._last_targets[1], self.parameters.preview_time_s, self.parameters.preview_count)
+            future = self._last_targets[1]
             future_times = time_s + self.parameters.preview_time_s * np.arange(1, self.parameters.preview_count + 1)
             plan = self.stage.compute(time_s, q, Measurement(time_s, future_times, future, self._last_obstacles[1]))
         if (level == DiagnosticStatus.ERROR) != self._halted:

@@ -82,6 +82,8 @@ class MessageValidator:
         self.counts: dict[str, int] = {kind: 0 for kind in REJECTION_KINDS}
         self._last_log_s: dict[str, float] = {}
         self._suppressed: dict[str, int] = {kind: 0 for kind in REJECTION_KINDS}
+        # Every node lists these in each step's status; they change only with a rejection.
+        self._values: list[KeyValue] | None = None
 
     @property
     def total(self) -> int:
@@ -93,6 +95,7 @@ class MessageValidator:
         if problem is None:
             return True
         self.counts[problem.kind] += 1
+        self._values = None
         now = self._wall_clock_s()
         last = self._last_log_s.get(problem.kind)
         if last is not None and now - last < self._log_interval_s:
@@ -107,9 +110,10 @@ class MessageValidator:
 
     def diagnostic_values(self) -> list[KeyValue]:
         """``rejected_<kind>`` per kind and ``rejected_total``, for the node's /diagnostics status."""
-        values = [KeyValue(key=f"rejected_{kind}", value=str(count)) for kind, count in self.counts.items()]
-        values.append(KeyValue(key="rejected_total", value=str(self.total)))
-        return values
+        if self._values is None:
+            self._values = [KeyValue(key=f"rejected_{kind}", value=str(count)) for kind, count in self.counts.items()]
+            self._values.append(KeyValue(key="rejected_total", value=str(self.total)))
+        return list(self._values)
 
 
 # Checks ------------------------------------------------------------------------------------
