@@ -689,22 +689,53 @@ def trimmed_marker_array(data: bytes) -> bytes:
     return bytes(data[:4 + reader.offset])
 
 
-def marker_offsets(data: bytes) -> list[tuple[int, int]]:
-    """Byte offsets in a serialized MarkerArray of every marker's header stamp and pose position."""
+class MarkerOffsets(NamedTuple):
+    """Byte offsets, from the start of a serialized MarkerArray, of one marker's patchable fields.
+
+    Attributes:
+        stamp: header.stamp (int32 sec, uint32 nanosec).
+        pose: pose.position (3 float64), followed by pose.orientation (4) and scale (3): the
+            three are contiguous, since each is float64 and the first is 8-aligned.
+        points: The first point's x; the points are ``point_count`` × 3 contiguous float64
+            (meaningless when ``point_count`` is 0: CDR aligns nothing for an empty sequence).
+        point_count: Length of the marker's ``points``.
+    """
+
+    stamp: int
+    pose: int
+    points: int
+    point_count: int
+
+
+def marker_field_offsets(data: bytes) -> list[MarkerOffsets]:
+    """The :class:`MarkerOffsets` of every marker of a serialized (little-endian CDR) MarkerArray."""
     reader = _Reader(data)
     offsets = []
     for _ in range(reader.uint32()):
         reader.align(4)
-        stamp = 4 + reader.offset
+        start = reader.offset
         reader.stamp()
         reader.string()  # frame_id
         reader.string()  # ns
         reader.skip(12, 4)  # id, type, action
         reader.align(8)
-        offsets.append((stamp, 4 + reader.offset))
-        reader.offset = stamp - 4
+        pose = reader.offset
+        reader.skip(56 + 24)  # pose, scale
+        reader.skip(16, 4)  # color
+        reader.skip(8, 4)  # lifetime
+        reader.skip(1)  # frame_locked
+        count = reader.uint32()
+        reader.align(8)
+        offsets.append(MarkerOffsets(4 + start, 4 + pose, 4 + reader.offset, count))
+        # The rest through the decoder: it checks the marker's bounds and finds the next one.
+        reader.offset = start
         _decode_marker(reader)
     return offsets
+
+
+def marker_offsets(data: bytes) -> list[tuple[int, int]]:
+    """Byte offsets in a serialized MarkerArray of every marker's header stamp and pose position."""
+    return [(marker.stamp, marker.pose) for marker in marker_field_offsets(data)]
 
 
 def patch_markers(data: bytes, offsets: Sequence[tuple[int, int]], time_ns: int, positions: Sequence[Sequence[float]] | None = None) -> bytes:
@@ -717,6 +748,60 @@ def patch_markers(data: bytes, offsets: Sequence[tuple[int, int]], time_ns: int,
         if positions is not None:
             pack_position(copy, pose, *_floats(positions[index]))
     return bytes(copy)
+
+
+_POSE_AND_SCALE = struct.Struct("<10d")
+
+
+class MarkerArrayTemplate:
+    """A serialized MarkerArray whose stamps, poses, scales and points are patched in place.
+
+    For markers re-published with the same layout (the same strings, and the same number of
+    points in each marker) but other numbers: the array is serialised once, by rclpy, and each
+    message is then a handful of in-place writes and one copy of the bytes, a few µs against the
+    ~190 µs of building the rclpy message and serialising it again (scene markers, measured).
+    Fields once patched stay patched: a caller re-writes only what changed since.
+    """
+
+    __slots__ = ("data", "markers", "_stamps")
+
+    def __init__(self, data: bytes) -> None:
+        """Keep ``data`` and find its markers' fields.
+
+        Args:
+            data: A serialized little-endian CDR MarkerArray (rclpy's buffer: it is trimmed here).
+        """
+        data = trimmed_marker_array(data)
+        self.markers: tuple[MarkerOffsets, ...] = tuple(marker_field_offsets(data))
+        self.data = bytearray(data)
+        self._stamps = tuple(marker.stamp for marker in self.markers)
+
+    def set_pose(self, index: int, position: Sequence[float], orientation: Sequence[float], scale: Sequence[float]) -> None:
+        """Marker ``index``'s pose (position, quaternion xyzw) and scale."""
+        _POSE_AND_SCALE.pack_into(self.data, self.markers[index].pose, *position, *orientation, *scale)
+
+    def set_points(self, index: int, points: np.ndarray | Sequence[Sequence[float]]) -> None:
+        """Marker ``index``'s points, (point_count, 3) m.
+
+        Raises:
+            ValueError: If the shape is not the marker's (another count would move every later
+                field: that is another template).
+        """
+        marker = self.markers[index]
+        values = np.ascontiguousarray(points, dtype="<f8")
+        if values.shape != (marker.point_count, 3):
+            raise ValueError(f"marker {index} has {marker.point_count} points, got an array of shape {values.shape}")
+        if marker.point_count:
+            # The float64 bytes as they are: the same bits rclpy writes for float(p) of each.
+            self.data[marker.points:marker.points + 24 * marker.point_count] = values.tobytes()
+
+    def at(self, time_ns: int) -> bytes:
+        """The array's bytes with every marker's stamp set to ``time_ns``."""
+        data, pack_stamp = self.data, _INT32_PAIR.pack_into
+        sec, nanosec = divmod(time_ns, _NS_PER_S)
+        for offset in self._stamps:
+            pack_stamp(data, offset, sec, nanosec)
+        return bytes(data)
 
 
 def encode_clock(time_ns: int) -> bytes:

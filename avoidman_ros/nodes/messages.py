@@ -6,6 +6,7 @@ quaternions of :mod:`avoidman_ros.core.encoding`, which the in-process runner al
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 
 import numpy as np
@@ -236,3 +237,115 @@ class RestampedMarkers:
     def at(self, time_ns: int, positions_m: Sequence[Sequence[float]] | None = None) -> bytes:
         """The array's CDR bytes with every stamp set to ``time_ns`` (and marker i at ``positions_m[i]``)."""
         return cdr.patch_markers(self._data, self._offsets, time_ns, positions_m)
+
+
+# Arm markers (simulator, planner) ----------------------------------------------------------------
+
+
+def _line_strip(time_ns: int, namespace: str, marker_id: int, width_m: float, color: tuple[float, float, float, float], points: np.ndarray) -> Marker:
+    marker = Marker(header=header(time_ns), ns=namespace, id=marker_id, type=Marker.LINE_STRIP, action=Marker.ADD)
+    marker.pose.orientation.w = 1.0
+    marker.scale = Vector3(x=width_m, y=0.0, z=0.0)
+    red, green, blue, alpha = color
+    marker.color = ColorRGBA(r=red, g=green, b=blue, a=alpha)
+    marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
+    return marker
+
+
+#: Colour of the actual arm in the scene markers.
+ARM_COLOR = (1.0, 0.8, 0.1, 1.0)
+
+
+def scene_markers(time_ns: int, primitives: Sequence[Primitive], link_points_m: np.ndarray, link_radius_m: float) -> MarkerArray:
+    """The simulator's scene: :func:`obstacle_markers` (prefix ``object/``), then the arm.
+
+    Args:
+        time_ns: Stamp of every marker.
+        primitives: The true world's obstacles.
+        link_points_m: The arm's link points ``P[0..n]``, (n+1, 3) m: one LINE_STRIP (ns ``arm``).
+        link_radius_m: Link radius; the strip is a link wide.
+    """
+    scene = obstacle_markers(time_ns, primitives, "object/")
+    scene.markers.append(_line_strip(time_ns, "arm", 0, 2.0 * link_radius_m, ARM_COLOR, link_points_m))
+    return scene
+
+
+def imaginary_arm_markers(time_ns: int, preview_count: int, arms: Sequence[tuple[int, np.ndarray]]) -> MarkerArray:
+    """The planner's imaginary manipulators: DELETEALL, then one LINE_STRIP (ns ``imaginary``) an arm.
+
+    Args:
+        time_ns: Stamp of every marker.
+        preview_count: p; arm i is shaded green by i / (p − 1).
+        arms: (preview index i, its link points (n+1, 3) m) of every valid preview.
+    """
+    markers = [Marker(header=header(time_ns), ns="imaginary", action=Marker.DELETEALL)]
+    for index, points in arms:
+        shade = 0.3 + 0.7 * index / max(preview_count - 1, 1)
+        markers.append(_line_strip(time_ns, "imaginary", index, 0.02, (0.1, shade, 0.3, 0.6), points))
+    return MarkerArray(markers=markers)
+
+
+# Their bytes are templates (cdr.MarkerArrayTemplate) patched each time: building the rclpy
+# messages and serialising them took ~190 µs a message on the critical path's cores (simulator
+# and planner alike, every marker period). A template is rebuilt only when the layout changes.
+
+
+class SceneMarkers:
+    """The CDR bytes of :func:`scene_markers`, from a template patched in place."""
+
+    def __init__(self) -> None:
+        self._template: cdr.MarkerArrayTemplate | None = None
+        self._layout: tuple | None = None
+        self._primitives: tuple[Primitive, ...] = ()
+
+    def at(self, time_ns: int, primitives: Sequence[Primitive], link_points_m: np.ndarray, link_radius_m: float) -> bytes:
+        """The serialized :func:`scene_markers` of these arguments."""
+        points = np.ascontiguousarray(link_points_m, dtype=float)
+        template = self._template
+        # The world hands back the same primitive objects while nothing moves (and primitives are
+        # immutable): then the obstacle markers in the template are still right.
+        same = template is not None and len(primitives) == len(self._primitives) and all(map(operator.is_, primitives, self._primitives))
+        if same and self._layout[1:] == (len(points), link_radius_m):
+            template.set_points(-1, points)
+            return template.at(time_ns)
+        records = [encoding.encode_primitive(primitive) for primitive in primitives]
+        layout = (tuple((r.kind, r.marker_type, len(r.points_m)) for r in records), len(points), link_radius_m)
+        if template is None or layout != self._layout:
+            # Other strings or point counts move every later field: serialise anew.
+            template = cdr.MarkerArrayTemplate(serialize_message(scene_markers(time_ns, primitives, points, link_radius_m)))
+            self._template, self._layout = template, layout
+        else:
+            # Moved obstacles: the same layout, other numbers (marker 0 is the DELETEALL).
+            for index, record in enumerate(records, start=1):
+                template.set_pose(index, record.position_m, record.quaternion_xyzw, record.scale_m)
+                if record.points_m:
+                    template.set_points(index, record.points_m)
+            template.set_points(-1, points)
+        self._primitives = tuple(primitives)
+        return template.at(time_ns)
+
+
+class ImaginaryArmMarkers:
+    """The CDR bytes of :func:`imaginary_arm_markers`, from templates patched in place."""
+
+    #: Templates kept (one per pattern of valid previews; a few occur in an episode).
+    MAX_TEMPLATES = 64
+
+    def __init__(self) -> None:
+        self._templates: dict[tuple, cdr.MarkerArrayTemplate] = {}
+
+    def at(self, time_ns: int, preview_count: int, arms: Sequence[tuple[int, np.ndarray]]) -> bytes:
+        """The serialized :func:`imaginary_arm_markers` of these arguments."""
+        points = [np.ascontiguousarray(arm_points, dtype=float) for _, arm_points in arms]
+        # Indices (ids, shades) and point counts fix the layout and every field but the numbers.
+        key = (preview_count, tuple(index for index, _ in arms), tuple(len(p) for p in points))
+        template = self._templates.get(key)
+        if template is None:
+            if len(self._templates) >= self.MAX_TEMPLATES:
+                self._templates.clear()
+            message = imaginary_arm_markers(time_ns, preview_count, [(index, p) for (index, _), p in zip(arms, points)])
+            template = self._templates[key] = cdr.MarkerArrayTemplate(serialize_message(message))
+        else:
+            for marker, arm_points in enumerate(points, start=1):
+                template.set_points(marker, arm_points)
+        return template.at(time_ns)

@@ -27,14 +27,13 @@ ensure_ament_prefix_path()
 
 import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import ColorRGBA, Float64MultiArray  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
-from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.camera import Measurement  # noqa: E402
@@ -56,6 +55,7 @@ class PlannerNode(Node):
             self, "camera_staleness_s", 0.5, "sim time the last camera measurement stands in for missing ones before the planner halts"
         )
         self.marker_schedule = graph.MarkerSchedule(self)
+        self._arm_template = messages.ImaginaryArmMarkers()
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.stage = PlanningStage(scenario, self.robot, self.settings.mode, self.settings.seed)
@@ -189,20 +189,9 @@ class PlannerNode(Node):
             *([(self.markers_publisher, self._arm_markers(stamp_ns, plan))] if self.marker_schedule.due(stamp_ns) else []),
         ]
 
-    def _arm_markers(self, stamp_ns: int, plan) -> MarkerArray:
-        markers = [Marker(header=messages.header(stamp_ns), ns="imaginary", action=Marker.DELETEALL)]
-        for i in range(len(plan.valid)):
-            if not plan.valid[i]:
-                continue
-            points = self.robot.compute_link_points(plan.configurations[i])
-            marker = Marker(header=messages.header(stamp_ns), ns="imaginary", id=i, type=Marker.LINE_STRIP, action=Marker.ADD)
-            marker.pose.orientation.w = 1.0
-            marker.scale = Vector3(x=0.02, y=0.0, z=0.0)
-            shade = 0.3 + 0.7 * i / max(len(plan.valid) - 1, 1)
-            marker.color = ColorRGBA(r=0.1, g=shade, b=0.3, a=0.6)
-            marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
-            markers.append(marker)
-        return MarkerArray(markers=markers)
+    def _arm_markers(self, stamp_ns: int, plan) -> bytes:
+        arms = [(int(i), self.robot.compute_link_points(plan.configurations[i])) for i in np.flatnonzero(plan.valid)]
+        return self._arm_template.at(stamp_ns, len(plan.valid), arms)
 
     def _publish_diagnostics(self, stamp_ns: int, compute_s: float, plan, level: bytes, text: str, camera_age_s: float) -> None:
         values = []

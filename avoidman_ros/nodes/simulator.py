@@ -42,14 +42,13 @@ ensure_ament_prefix_path()
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import Point, Vector3  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.clock import Clock as RosClock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import ColorRGBA, Float64MultiArray, String  # noqa: E402
-from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.episode import SimulationStage  # noqa: E402
@@ -106,6 +105,7 @@ class SimulatorNode(Node):
         self.progress_interval_s: float = self.get_parameter("progress_interval_s").value
 
         self.marker_schedule = graph.MarkerSchedule(self)
+        self.scene_template = messages.SceneMarkers()
         self.clock_schedule = graph.ClockSchedule(self)
 
         self.robot = scenario.build_robot()
@@ -295,14 +295,8 @@ class SimulatorNode(Node):
 
     def publish_scene_markers(self, stamp_ns: int) -> None:
         points = self.robot.compute_link_points(self.stage.simulator.q)
-        arm = Marker(header=messages.header(stamp_ns), ns="arm", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
-        arm.pose.orientation.w = 1.0
-        arm.scale = Vector3(x=2.0 * self.robot.link_radius_m, y=0.0, z=0.0)
-        arm.color = ColorRGBA(r=1.0, g=0.8, b=0.1, a=1.0)
-        arm.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points]
-        scene = messages.obstacle_markers(stamp_ns, self.settings.scenario.world.compute_obstacles(self.stage.simulator.time_s), "object/")
-        scene.markers.append(arm)
-        self.markers_publisher.publish(scene)
+        primitives = self.settings.scenario.world.compute_obstacles(self.stage.simulator.time_s)
+        self.markers_publisher.publish(self.scene_template.at(stamp_ns, primitives, points, self.robot.link_radius_m))
 
     def halt(self, reason: str) -> None:
         """Stop the arm where it is, report the fault and end the episode (not completed)."""
