@@ -1398,13 +1398,19 @@ TransitionCheck = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 TRANSITION_BATCH_MAX = 16
 
 
+#: Lowest node score of a reachable sequence: S < 0 is a collision (000 §II).
+SEQUENCE_MINIMUM_SCORE = 0.0
+#: Joints the spatial hash of large DP levels uses (:func:`compute_reachable_sequence`).
+SEQUENCE_HASH_JOINTS = 3
+
+
 def compute_reachable_sequence(
     root_configuration: np.ndarray,
     level_configurations: Sequence[np.ndarray],
     level_scores: Sequence[np.ndarray],
     max_joint_steps: np.ndarray,
-    minimum_score: float = 0.0,
-    hash_joint_count: int = 3,
+    minimum_score: float = SEQUENCE_MINIMUM_SCORE,
+    hash_joint_count: int = SEQUENCE_HASH_JOINTS,
     transition_check: TransitionCheck | None = None,
     max_transition_checks: int | None = None,
     root_branch: int | None = None,
@@ -2385,12 +2391,12 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             level_bounds,
             [bounds[i + 1] - bounds[i] for i in range(depth_visible)],
             node_scores,
-            np.isfinite(node_scores) & (node_scores >= 0.0),  # compute_reachable_sequence's minimum_score
+            np.isfinite(node_scores) & (node_scores >= SEQUENCE_MINIMUM_SCORE),
             steps,
             np.ascontiguousarray(node_labels, dtype=np.int64) if use_labels else np.zeros(node_scores.shape[0], dtype=np.int64),
             use_labels,
             int(current_branch[0]) if use_labels else 0,
-            3,  # compute_reachable_sequence's hash_joint_count (these levels are always dense)
+            SEQUENCE_HASH_JOINTS,
             self.make_transition_check(evaluator),
             self.max_transition_checks,
         )

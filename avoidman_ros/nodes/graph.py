@@ -153,7 +153,10 @@ class ClockSchedule(SimTimeSchedule):
     """
 
     def __init__(self, node: Node) -> None:
-        super().__init__(node, "clock_period_s", CLOCK_PERIOD_S, "publish /clock this often in sim time (0: with every state)", 0.5)
+        super().__init__(
+            node, "clock_period_s", CLOCK_PERIOD_S, "publish /clock this often in sim time (0: with every state)",
+            0.5 * validation.FUTURE_STAMP_TOLERANCE_S,
+        )
 
 
 #: Default longest time between two /diagnostics statuses of a node, s of sim time.
