@@ -91,3 +91,80 @@ def test_median_run_picks_the_middle_episode_and_keeps_every_run():
     # An even count takes the lower middle run; all failed: the first failure.
     assert median_run(runs[2:])["id"] == "b"  # 2500 and 4000: the lower one
     assert median_run([{"error": "x"}, {"error": "y"}]) == {"error": "x"}
+
+
+def _proc_stat(path, user, nice, system, idle, iowait, irq, softirq, steal):
+    path.write_text(f"cpu  {user} {nice} {system} {idle} {iowait} {irq} {softirq} {steal} 0 0\ncpu0 1 2 3 4 5 6 7 8 0 0\n")
+    return str(path)
+
+
+def test_cpu_share_splits_elapsed_ticks_into_busy_stolen_and_idle(tmp_path):
+    from avoidman_ros.bench.timing import cpu_share, read_cpu_ticks
+
+    before = read_cpu_ticks(_proc_stat(tmp_path / "a", 100, 0, 50, 1000, 10, 0, 5, 20))
+    after = read_cpu_ticks(_proc_stat(tmp_path / "b", 160, 0, 70, 1090, 10, 0, 5, 40))
+    # Elapsed: user 60 + system 20 + idle 90 + steal 20 = 190 ticks.
+    assert before == (100, 0, 50, 1000, 10, 0, 5, 20)
+    assert cpu_share(before, after) == {"busy_percent": round(8000 / 190, 1), "steal_percent": round(2000 / 190, 1),
+                                        "idle_percent": round(9000 / 190, 1)}
+    assert cpu_share(before, before) is None  # no time elapsed
+    assert cpu_share(None, after) is None
+    assert read_cpu_ticks(str(tmp_path / "missing")) is None
+    (tmp_path / "short").write_text("cpu 1 2 3\n")
+    assert read_cpu_ticks(str(tmp_path / "short")) is None
+
+
+def test_lockstep_pairs_subtract_within_each_back_to_back_triple():
+    from avoidman_ros.bench.graph import lockstep_pairs, median_probe
+
+    probes = [{"median_us": 300.0}, {"median_us": 500.0}, {"error": "discovery failed"}, {"median_us": 400.0}]
+    inprocess = [{"wall_per_step_us": 700.0}, {"wall_per_step_us": 1000.0}, {"wall_per_step_us": 800.0}, {"error": "x"}]
+    graphs = [{"wall_per_step_us": 2500.0}, {"wall_per_step_us": 3100.0}, {"wall_per_step_us": 2900.0}, {"wall_per_step_us": 2000.0}]
+    pairs = lockstep_pairs(probes, inprocess, graphs)
+    # Triples 3 (failed probe) and 4 (failed in-process run) are left out.
+    assert [pair["overhead_per_step_us"] for pair in pairs] == [1800.0, 2100.0]
+    assert [pair["roundtrip_us"] for pair in pairs] == [300.0, 500.0]
+    chosen = median_probe(probes)
+    assert chosen["median_us"] == 400.0 and chosen["runs_median_us"] == [300.0, 500.0, 400.0]
+    assert median_probe([{"error": "no echo"}]) == {"error": "no echo"}
+
+
+def test_report_prints_the_pairs_and_the_host_share():
+    results = _results(pink=False)
+    results["episodes"]["graph_lockstep"]["planar_af"]["pairs"] = [
+        {"roundtrip_us": 300.0, "inprocess_wall_per_step_us": 5000.0, "graph_wall_per_step_us": 15000.0, "overhead_per_step_us": 10000.0}
+    ]
+    results["host_cpu"] = {"graph_lockstep": {"busy_percent": 63.0, "steal_percent": 11.0, "idle_percent": 26.0}}
+    results["targets"] = [c.to_dict() for c in evaluate(results)]
+    text = "\n".join(bench.report(results))
+    assert "300; 5000 → 15000 = 10000" in text
+    assert "graph_lockstep 63 / 11" in text
+
+
+def test_dds_probe_times_real_round_trips_of_the_bytes_it_sent():
+    """Two real processes on a private loopback: every timed ping comes back byte for byte."""
+    import json
+    import subprocess
+    import sys
+
+    from netns import PrivateNetwork
+
+    from avoidman_ros.ros_environment import node_environment
+
+    count = 40
+    with PrivateNetwork() as network:
+        environment = node_environment(17)
+        probe = [sys.executable, "-m", "avoidman_ros.bench.dds_probe"]
+        pong = network.popen([*probe, "pong", "--timeout", "90"], env=environment,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            ping = network.run([*probe, "ping", "--count", str(count), "--warmup", "5", "--timeout", "60"],
+                               env=environment, capture_output=True, text=True, timeout=120)
+        finally:
+            pong.terminate()
+            pong.wait(timeout=20)
+    assert ping.returncode == 0, ping.stderr[-2000:]
+    result = json.loads([line for line in ping.stdout.splitlines() if line.startswith("{")][-1])
+    assert result["lost"] == 0 and result["repetitions"] == count
+    # A round trip is two deliveries: it cannot take less than the pinger's own CPU for it.
+    assert 0.0 < result["cpu_median_us"] <= result["median_us"] <= result["p99_us"]

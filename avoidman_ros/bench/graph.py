@@ -20,6 +20,42 @@ from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
 LOCKSTEP_HOPS = 4
 
 
+def lockstep_pairs(probes: list[dict], inprocess_runs: list[dict], graph_runs: list[dict]) -> list[dict]:
+    """Each (round trip, in-process run, graph run) triple run back to back, as one record.
+
+    The runs of a triple share the host's state of the moment (a shared VM's speed drifts by tens
+    of % over minutes), so ``overhead_per_step_us`` = graph wall/step − in-process wall/step is
+    the graph's own cost rather than the drift, and ``roundtrip_us`` the transport floor of the
+    same minute. Triples with a failed run are left out.
+
+    Returns:
+        Records ``{"roundtrip_us", "inprocess_wall_per_step_us", "graph_wall_per_step_us",
+        "overhead_per_step_us"}`` (µs), in run order.
+    """
+    pairs = []
+    for probe, inprocess, graph in zip(probes, inprocess_runs, graph_runs):
+        if "error" in probe or "error" in inprocess or "error" in graph:
+            continue
+        pairs.append({
+            "roundtrip_us": probe["median_us"],
+            "inprocess_wall_per_step_us": inprocess["wall_per_step_us"],
+            "graph_wall_per_step_us": graph["wall_per_step_us"],
+            "overhead_per_step_us": graph["wall_per_step_us"] - inprocess["wall_per_step_us"],
+        })
+    return pairs
+
+
+def median_probe(probes: list[dict]) -> dict:
+    """The round-trip probe with the median ``median_us`` (lower middle), with every probe's
+    median as ``runs_median_us``; the first error if every probe failed."""
+    good = sorted((probe for probe in probes if "error" not in probe), key=lambda probe: probe["median_us"])
+    if not good:
+        return dict(probes[0])
+    chosen = dict(good[(len(good) - 1) // 2])
+    chosen["runs_median_us"] = [probe["median_us"] for probe in probes if "error" not in probe]
+    return chosen
+
+
 def random_domain_id() -> int:
     """A domain id for one benchmark run (1..232)."""
     return random.SystemRandom().randint(1, MAX_DOMAIN_ID)

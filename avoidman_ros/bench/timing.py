@@ -6,7 +6,8 @@ import datetime
 import os
 import platform
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -146,3 +147,64 @@ def machine_record() -> dict:
         "pinocchio": pinocchio.__version__,
         "platform": platform.platform(),
     }
+
+
+#: /proc/stat's aggregate ``cpu`` columns used here, in order (guest time is inside user).
+_CPU_COLUMNS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+
+
+def read_cpu_ticks(path: str = "/proc/stat") -> tuple[int, ...] | None:
+    """The machine's cumulative CPU time per state (:data:`_CPU_COLUMNS`), in clock ticks.
+
+    Returns:
+        The eight counters of the aggregate ``cpu`` line, or None where there is no /proc/stat.
+    """
+    try:
+        with open(path) as stream:
+            fields = stream.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 1 + len(_CPU_COLUMNS) or fields[0] != "cpu":
+        return None
+    return tuple(int(value) for value in fields[1 : 1 + len(_CPU_COLUMNS)])
+
+
+def cpu_share(before: tuple[int, ...] | None, after: tuple[int, ...] | None) -> dict | None:
+    """How the machine's CPUs spent an interval, in % of all CPU time that elapsed.
+
+    ``steal`` is time a virtual CPU was ready to run and the hypervisor ran something else: on
+    a shared VM it is the part of a slow measurement that no code change can explain.
+
+    Args:
+        before: :func:`read_cpu_ticks` at the start.
+        after: :func:`read_cpu_ticks` at the end.
+
+    Returns:
+        ``{"busy_percent", "steal_percent", "idle_percent"}`` (busy: user, nice, system, irq and
+        softirq), or None if either reading is missing or no time elapsed.
+    """
+    if before is None or after is None:
+        return None
+    delta = dict(zip(_CPU_COLUMNS, (b - a for a, b in zip(before, after))))
+    total = sum(delta.values())
+    if total <= 0:
+        return None
+    idle = delta["idle"] + delta["iowait"]
+    busy = total - idle - delta["steal"]
+    return {
+        "busy_percent": round(100.0 * busy / total, 1),
+        "steal_percent": round(100.0 * delta["steal"] / total, 1),
+        "idle_percent": round(100.0 * idle / total, 1),
+    }
+
+
+@contextmanager
+def host_cpu_during(record: dict, phase: str) -> Iterator[None]:
+    """Store :func:`cpu_share` of the ``with`` body in ``record[phase]`` (if it can be read)."""
+    before = read_cpu_ticks()
+    try:
+        yield
+    finally:
+        share = cpu_share(before, read_cpu_ticks())
+        if share is not None:
+            record[phase] = share

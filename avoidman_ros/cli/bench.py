@@ -14,9 +14,13 @@ p99 over many repetitions on this machine (see README "Performance"):
 * ``amsip_eval_us`` (one configuration) and ``amsip_batch_us_per_config`` (a batch of 256);
 * ``episode_realtime_factor_inprocess`` (``avoidman-run``'s loop) and
   ``episode_realtime_factor_graph`` (``avoidman-launch`` in lockstep), with the graph's overhead
-  per step next to the DDS transport floor ``dds_roundtrip_us`` (a JointState round trip between
-  two processes, measured in the same run) and the peak RSS of every node process; each episode
-  runs 3 times (once with ``--quick``) and the median run is reported, with every run's factor;
+  per step next to the DDS transport floor ``dds_roundtrip_us`` (a serialized JointState round
+  trip between two processes through the nodes' ``EventsExecutor``) and the peak RSS of every
+  node process; each episode runs 3 times (once with ``--quick``) and the median run is reported,
+  with every run's factor. Each lockstep run follows a round trip and the same episode
+  in-process, back to back: the overhead is the median of those pairs' differences;
+* the share of the machine's CPU time each phase used and the share the hypervisor stole
+  (``/proc/stat``): on a shared VM, what a slow figure owes to the host;
 * the realtime mode at 100 Hz (``--realtime --set simulation.step_s=0.01``): missed deadlines;
 * references measured side by side: pinocchio Jacobian + numpy pinv + projector, and (if pin-pink
   is installed: ``pip install -e .[peer]``) pink's solve_ik; ``--peer pink`` adds whole episodes of
@@ -78,10 +82,76 @@ def _stats_dict(stats) -> dict:
     return stats.to_dict()
 
 
+def _compute_figures(name: str, settings: dict, pink_version: str | None) -> dict:
+    """Controller, reference, planner and AMSIP timings of one scenario."""
+    from avoidman_ros.bench import compute, fixtures, peer as peer_module
+
+    _log(f"{name}: recording {settings['recording_s'][name]} s of a multi_preview episode")
+    recording = fixtures.record(name, settings["recording_s"][name])
+    figures: dict = {}
+    _log(f"{name}: controller steps")
+    figures["controller_step_us"] = {
+        mode: _stats_dict(s) for mode, s in compute.time_controller_steps(recording, settings["controller_repetitions"]).items()
+    }
+    figures["pinocchio_pinv_projector_us"] = _stats_dict(
+        compute.time_pinocchio_pseudo_inverse(recording, settings["reference_repetitions"])
+    )
+    if pink_version:
+        _log(f"{name}: pink solve_ik (hand + posture tasks)")
+        for key, stats in peer_module.time_pink_solve(recording, settings["reference_repetitions"]).items():
+            figures[key] = _stats_dict(stats)
+    _log(f"{name}: planner")
+    for key, stats in compute.time_planner(recording, settings["planner_repetitions"]).items():
+        figures[key] = _stats_dict(stats)
+    _log(f"{name}: AMSIP")
+    for key, stats in compute.time_amsip(recording, settings["amsip_repetitions"], settings["batch_repetitions"]).items():
+        figures[key] = _stats_dict(stats)
+    return figures
+
+
+def _graph_lockstep(results: dict, settings: dict) -> None:
+    """The lockstep graph on planar_af, each run paired with a round trip and an in-process run.
+
+    Each repetition measures, back to back, the DDS round trip, the same episode in-process and
+    through the graph: the overhead per step is the median of the pairs' differences and its bound
+    comes from round trips of the same minutes, since a shared VM's speed drifts between phases
+    (the fifth and sixth sessions saw the in-process factor alone swing from 23× to 42×).
+    """
+    from avoidman_ros.bench import compute, graph
+    from avoidman_ros.bench.timing import median_run
+
+    lockstep_s = settings["lockstep_s"]
+    overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
+    probes, inprocess_runs, graph_runs = [], [], []
+    for index in range(settings["episode_runs"]):
+        _log(f"planar_af: pair {index + 1} of {settings['episode_runs']}: DDS round trip, in-process episode, node graph (lockstep)")
+        probes.append(graph.measure_dds_roundtrip(settings["dds_count"]))
+        inprocess_runs.append(compute.run_inprocess_episode("planar_af", "multi_preview", lockstep_s))
+        graph_runs.append(graph.run_launch("planar_af", "multi_preview", overrides))
+    results["dds_roundtrip_us"] = graph.median_probe(probes)
+    lockstep = median_run(graph_runs)
+    if "error" not in lockstep:
+        lockstep["hops"] = graph.LOCKSTEP_HOPS
+        pairs = graph.lockstep_pairs(probes, inprocess_runs, graph_runs)
+        if pairs:
+            overheads = sorted(pair["overhead_per_step_us"] for pair in pairs)
+            lockstep["overhead_per_step_us"] = overheads[(len(overheads) - 1) // 2]
+            lockstep["pairs"] = pairs
+        computes = lockstep.get("node_compute_us", {})
+        if computes and "error" not in computes:
+            # Where a lockstep step goes: each node's own compute (median, from the bag's
+            # /diagnostics) and the rest (transport, executors, serialisation, waiting).
+            total = sum(value["median_us"] for value in computes.values())
+            lockstep["node_compute_sum_us"] = total
+            lockstep["residual_per_step_us"] = lockstep["wall_per_step_us"] - total
+        results["node_peak_rss_mib"] = lockstep.get("node_peak_rss_mib", {})
+    results["episodes"]["graph_lockstep"] = {"planar_af": lockstep}
+
+
 def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
     """Every measurement; the results dict that :func:`report` prints."""
-    from avoidman_ros.bench import compute, fixtures, graph, peer as peer_module
-    from avoidman_ros.bench.timing import machine_record, median_run
+    from avoidman_ros.bench import compute, graph, peer as peer_module
+    from avoidman_ros.bench.timing import host_cpu_during, machine_record, median_run
 
     settings = _settings(quick)
     pink_version = peer_module.pink_available()
@@ -90,75 +160,42 @@ def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
         "pink": pink_version if pink_version else "pink not installed", "compute": {}, "episodes": {},
     }
     started = time.perf_counter()
-    for name in SCENARIOS:
-        _log(f"{name}: recording {settings['recording_s'][name]} s of a multi_preview episode")
-        recording = fixtures.record(name, settings["recording_s"][name])
-        figures: dict = {}
-        _log(f"{name}: controller steps")
-        figures["controller_step_us"] = {
-            mode: _stats_dict(s) for mode, s in compute.time_controller_steps(recording, settings["controller_repetitions"]).items()
-        }
-        figures["pinocchio_pinv_projector_us"] = _stats_dict(
-            compute.time_pinocchio_pseudo_inverse(recording, settings["reference_repetitions"])
-        )
-        if pink_version:
-            _log(f"{name}: pink solve_ik (hand + posture tasks)")
-            for key, stats in peer_module.time_pink_solve(recording, settings["reference_repetitions"]).items():
-                figures[key] = _stats_dict(stats)
-        _log(f"{name}: planner")
-        for key, stats in compute.time_planner(recording, settings["planner_repetitions"]).items():
-            figures[key] = _stats_dict(stats)
-        _log(f"{name}: AMSIP")
-        for key, stats in compute.time_amsip(recording, settings["amsip_repetitions"], settings["batch_repetitions"]).items():
-            figures[key] = _stats_dict(stats)
-        results["compute"][name] = figures
+    host = results["host_cpu"] = {}
+    with host_cpu_during(host, "compute"):
+        for name in SCENARIOS:
+            results["compute"][name] = _compute_figures(name, settings, pink_version)
     results["episodes"]["inprocess"] = {}
-    for name in SCENARIOS:
-        _log(f"{name}: in-process multi_preview episode")
-        results["episodes"]["inprocess"][name] = median_run(
-            [compute.run_inprocess_episode(name, "multi_preview", settings["inprocess_s"][name]) for _ in range(settings["episode_runs"])]
-        )
+    with host_cpu_during(host, "inprocess"):
+        for name in SCENARIOS:
+            _log(f"{name}: in-process multi_preview episode")
+            results["episodes"]["inprocess"][name] = median_run(
+                [compute.run_inprocess_episode(name, "multi_preview", settings["inprocess_s"][name]) for _ in range(settings["episode_runs"])]
+            )
     if not skip_graph:
-        _log("DDS round trip")
-        results["dds_roundtrip_us"] = graph.measure_dds_roundtrip(settings["dds_count"])
-        _log("planar_af: node graph, lockstep")
-        lockstep_s = settings["lockstep_s"]
-        overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
-        lockstep = median_run([graph.run_launch("planar_af", "multi_preview", overrides) for _ in range(settings["episode_runs"])])
-        inprocess = results["episodes"]["inprocess"]["planar_af"]
-        if "error" not in lockstep:
-            lockstep["hops"] = graph.LOCKSTEP_HOPS
-            if lockstep_s == settings["inprocess_s"]["planar_af"]:
-                lockstep["overhead_per_step_us"] = lockstep["wall_per_step_us"] - inprocess["wall_per_step_us"]
-            computes = lockstep.get("node_compute_us", {})
-            if computes and "error" not in computes:
-                # Where a lockstep step goes: each node's own compute (median, from the bag's
-                # /diagnostics) and the rest (transport, executors, serialisation, waiting).
-                total = sum(value["median_us"] for value in computes.values())
-                lockstep["node_compute_sum_us"] = total
-                lockstep["residual_per_step_us"] = lockstep["wall_per_step_us"] - total
-            results["node_peak_rss_mib"] = lockstep.get("node_peak_rss_mib", {})
-        results["episodes"]["graph_lockstep"] = {"planar_af": lockstep}
+        with host_cpu_during(host, "graph_lockstep"):
+            _graph_lockstep(results, settings)
         _log(f"planar_af: node graph, realtime 100 Hz for {settings['realtime_s']} s")
-        realtime = graph.run_launch(
-            "planar_af", "multi_preview",
-            ["simulation.step_s=0.01", f"simulation.duration_s={settings['realtime_s']}"], realtime=True,
-        )
+        with host_cpu_during(host, "graph_realtime"):
+            realtime = graph.run_launch(
+                "planar_af", "multi_preview",
+                ["simulation.step_s=0.01", f"simulation.duration_s={settings['realtime_s']}"], realtime=True,
+            )
         results["episodes"]["graph_realtime"] = {"planar_af": realtime}
     if peer == "pink":
         results["peer"] = {"episodes": {}, "compute_per_step_us": {}}
         if not pink_version:
             results["peer"]["error"] = "pink not installed (pip install -e .[peer])"
         else:
-            for name in SCENARIOS:
-                runs, computes = {}, {}
-                for runner in ("multi_preview", "predictive1", "pink"):
-                    _log(f"{name}: side-by-side episode, {runner}")
-                    run_result = peer_module.run_compared_episode(name, runner, settings["peer_s"][name])
-                    runs[runner] = run_result.summary
-                    computes[runner] = _stats_dict(run_result.compute)
-                results["peer"]["episodes"][name] = runs
-                results["peer"]["compute_per_step_us"][name] = computes
+            with host_cpu_during(host, "peer"):
+                for name in SCENARIOS:
+                    runs, computes = {}, {}
+                    for runner in ("multi_preview", "predictive1", "pink"):
+                        _log(f"{name}: side-by-side episode, {runner}")
+                        run_result = peer_module.run_compared_episode(name, runner, settings["peer_s"][name])
+                        runs[runner] = run_result.summary
+                        computes[runner] = _stats_dict(run_result.compute)
+                    results["peer"]["episodes"][name] = runs
+                    results["peer"]["compute_per_step_us"][name] = computes
     results["bench_wall_s"] = time.perf_counter() - started
     try:
         results["machine"]["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
@@ -220,8 +257,21 @@ def report(results: dict) -> list[str]:
         if "error" in dds:
             lines.append(f"dds_roundtrip_us: error: {dds['error']}")
         else:
-            lines.append(f"dds_roundtrip_us (JointState, 2 processes, loopback): median {dds['median_us']:.0f}, p99 {dds['p99_us']:.0f}")
+            probes = dds.get("runs_median_us") or []
+            lines.append(
+                f"dds_roundtrip_us (JointState, 2 processes, loopback, EventsExecutor): median {dds['median_us']:.0f},"
+                f" p99 {dds['p99_us']:.0f}" + (f"   median of {len(probes)} probes: " + " / ".join(f"{p:.0f}" for p in probes) if len(probes) > 1 else "")
+            )
     lockstep = results["episodes"].get("graph_lockstep", {}).get("planar_af", {})
+    if lockstep.get("pairs"):
+        lines.append(
+            "lockstep pairs, back to back (µs: round trip; per step in-process → graph = overhead): "
+            + "; ".join(
+                f"{pair['roundtrip_us']:.0f}; {pair['inprocess_wall_per_step_us']:.0f} → {pair['graph_wall_per_step_us']:.0f}"
+                f" = {pair['overhead_per_step_us']:.0f}"
+                for pair in lockstep["pairs"]
+            )
+        )
     if lockstep.get("node_compute_us") and "error" not in lockstep["node_compute_us"]:
         parts = ", ".join(f"{name} {value['median_us']:.0f}" for name, value in lockstep["node_compute_us"].items())
         lines.append(
@@ -246,6 +296,9 @@ def report(results: dict) -> list[str]:
                         f"  {name:<22} {runner:<15} {str(summary['collided']):<9} {clearance:>15} {summary['amsip_mean']:>11.4g}"
                         f" {1e3 * summary['tracking_rms']:>16.3f} {timing['median_us']:>12.0f} / {timing['p99_us']:.0f}"
                     )
+    if results.get("host_cpu"):
+        shares = ", ".join(f"{phase} {share['busy_percent']:.0f} / {share['steal_percent']:.0f}" for phase, share in results["host_cpu"].items())
+        lines.append(f"host CPU per phase (% busy / % stolen by the hypervisor): {shares}")
     lines.append("")
     lines += format_checks([TargetCheck(**c) for c in results["targets"]])
     lines.append(f"bench wall time {results['bench_wall_s']:.0f} s")
