@@ -94,6 +94,16 @@ def test_summary_equals_the_in_process_run(graph_run):
     assert summary["resent_states"] == 0  # lockstep never needed a re-send on loopback
 
 
+def test_every_node_reports_its_peak_memory(graph_run):
+    """The simulator too, although it ends by itself and takes its /proc entry with it."""
+    from avoidman_ros.cli.launch import NODE_NAMES
+
+    peaks = graph_run["summary"]["node_peak_rss_mib"]
+    assert set(peaks) == set(NODE_NAMES)
+    # Every node imports rclpy and numpy (tens of MiB); none holds more than a few hundred.
+    assert all(30.0 < peak < 1024.0 for peak in peaks.values()), peaks
+
+
 def test_bag_holds_every_documented_topic_with_type_and_count(graph_run):
     reader = BagReader(graph_run["bag"])
     assert reader.profile == "ros2"

@@ -224,14 +224,26 @@ class NodeProcesses:
                 return name, code
         return None
 
-    def stop(self, names: Sequence[str]) -> None:
-        """SIGINT the named nodes, wait, SIGKILL what is left (their peak RSS is read first)."""
-        for name in names:
+    def sample_peak_rss(self, names: Sequence[str] | None = None) -> None:
+        """Read the peak RSS of the (named) nodes still running into :attr:`peak_rss_mib`.
+
+        A node that ends by itself (the simulator, at the end of its episode) takes its
+        /proc/<pid>/status with it, so the launcher samples every node while it waits; VmHWM only
+        grows, so the last sample is the peak up to then.
+        """
+        for name in self.processes if names is None else names:
             process = self.processes.get(name)
             if process is not None and process.poll() is None:
                 peak = read_peak_rss_mib(process.pid)
                 if peak is not None:
                     self.peak_rss_mib[name] = peak
+
+    def stop(self, names: Sequence[str]) -> None:
+        """SIGINT the named nodes, wait, SIGKILL what is left (their peak RSS is read first)."""
+        self.sample_peak_rss(names)
+        for name in names:
+            process = self.processes.get(name)
+            if process is not None and process.poll() is None:
                 process.send_signal(signal.SIGINT)
         deadline = time.monotonic() + STOP_TIMEOUT_S
         for name in names:
@@ -352,6 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"avoidman-launch: error: episode did not finish within {arguments.timeout:.0f} s", file=sys.stderr)
                 nodes.stop(NODE_NAMES)
                 return 1
+            nodes.sample_peak_rss()
             time.sleep(0.05)
     except KeyboardInterrupt:
         interrupted = True
