@@ -135,10 +135,12 @@ def test_report_prints_the_pairs_and_the_host_share():
         {"roundtrip_us": 300.0, "inprocess_wall_per_step_us": 5000.0, "graph_wall_per_step_us": 15000.0, "overhead_per_step_us": 10000.0}
     ]
     results["host_cpu"] = {"graph_lockstep": {"busy_percent": 63.0, "steal_percent": 11.0, "idle_percent": 26.0}}
+    results["episodes"]["graph_lockstep"]["planar_af"]["node_cpu_per_step_us"] = {"planner": 9000.0, "simulator": 3000.0}
     results["targets"] = [c.to_dict() for c in evaluate(results)]
     text = "\n".join(bench.report(results))
     assert "300; 5000 → 15000 = 10000" in text
     assert "graph_lockstep 63 / 11" in text
+    assert "planner 9000, simulator 3000; sum 12000 = 40 % of 2 CPUs" in text  # 12000 / (2 × 15000)
 
 
 def test_dds_probe_times_real_round_trips_of_the_bytes_it_sent():

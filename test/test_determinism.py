@@ -30,7 +30,7 @@ IN_PROCESS_CASES = [("planar_af", "multi_preview", 2.0), ("pa10_straight", "pred
 GRAPH_CASE = ("planar_af", "multi_preview", 3, 2.0)  # scenario, mode, seed, duration_s
 #: Summary keys that legitimately differ between runs or runners.
 RUNNER_SPECIFIC_KEYS = {"wall_time", "bag", "graph_wall_time", "ros_domain_id", "stepping", "resent_states",
-                        "node_peak_rss_mib"}
+                        "node_peak_rss_mib", "node_cpu_per_step_us"}
 
 
 def assert_bitwise_equal(actual, expected, where: str = "") -> None:

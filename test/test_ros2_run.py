@@ -51,9 +51,11 @@ SOURCE_FILES = ("package.xml", "setup.py", "setup.cfg")
 SOURCE_DIRECTORIES = ("resource", "avoidman_ros", "config")
 #: The node console scripts of setup.py that ``ros2 run avoidman_ros <name>`` must find.
 NODE_EXECUTABLES = ("simulator", "camera_window", "planner", "controller", "recorder", "player")
-BUILD_TIMEOUT_S = 120.0
-#: How long camera_window may take to show up in the ROS graph (imports + scenario + discovery).
-GRAPH_TIMEOUT_S = 30.0
+BUILD_TIMEOUT_S = 300.0
+#: How long camera_window may take to show up in the ROS graph with its topics (imports, scenario,
+#: discovery, and the compiled kernels: the install tree has no numba cache, so its first node
+#: compiles them; 26 s were not enough on a slow, contended VM). Only a failing run waits it out.
+GRAPH_TIMEOUT_S = 120.0
 SHUTDOWN_TIMEOUT_S = 10.0
 
 #: ros2run.api.get_executable_path / ros2pkg.api.get_prefix_path (ros2cli, Jazzy), verbatim logic.

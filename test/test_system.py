@@ -104,6 +104,21 @@ def test_every_node_reports_its_peak_memory(graph_run):
     assert all(30.0 < peak < 1024.0 for peak in peaks.values()), peaks
 
 
+def test_every_node_reports_its_cpu_time_per_step_within_the_machine(graph_run):
+    """Each node's CPU time over the stepping window is positive, and all of them together
+    cannot exceed what the machine's CPUs had in that window (+ 50 ms sampling at each end)."""
+    import os
+
+    from avoidman_ros.cli.launch import NODE_NAMES
+
+    summary = graph_run["summary"]
+    per_step = summary["node_cpu_per_step_us"]
+    assert set(per_step) == set(NODE_NAMES)
+    assert all(value > 0.0 for value in per_step.values()), per_step
+    total_s = sum(per_step.values()) * summary["steps"] * 1e-6
+    assert total_s <= os.cpu_count() * (summary["wall_time"] + 0.1), (total_s, summary["wall_time"])
+
+
 def test_bag_holds_every_documented_topic_with_type_and_count(graph_run):
     reader = BagReader(graph_run["bag"])
     assert reader.profile == "ros2"
@@ -185,3 +200,18 @@ def test_launcher_rejects_bad_input_with_one_line_and_status_2(tmp_path):
         assert completed.returncode == 2
         lines = completed.stderr.strip().splitlines()
         assert len(lines) == 1 and fragment in lines[0], completed.stderr
+
+
+def test_read_cpu_seconds_agrees_with_the_process_times():
+    """/proc/<pid>/stat's utime + stime, read for ourselves, against times(2) (os.times)."""
+    import os
+
+    from avoidman_ros.cli.launch import read_cpu_seconds
+
+    sum(i * i for i in range(2_000_000))  # some CPU time to read
+    before = os.times()
+    measured = read_cpu_seconds(os.getpid())
+    after = os.times()
+    tick = 1.0 / os.sysconf("SC_CLK_TCK")
+    assert before.user + before.system - tick <= measured <= after.user + after.system + tick
+    assert read_cpu_seconds(2**22 + 12345) is None  # no such process

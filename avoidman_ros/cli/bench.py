@@ -278,6 +278,14 @@ def report(results: dict) -> list[str]:
             f"lockstep step (µs, medians): nodes' own compute {parts}; sum {lockstep['node_compute_sum_us']:.0f},"
             f" rest (transport, executors, waiting) {lockstep['residual_per_step_us']:.0f}"
         )
+    cpu = lockstep.get("node_cpu_per_step_us")
+    if cpu and lockstep.get("wall_per_step_us"):
+        total = sum(cpu.values())
+        cores = results["machine"].get("cores") or 1
+        lines.append(
+            "lockstep node CPU per step (µs, every thread, /proc): " + ", ".join(f"{name} {value:.0f}" for name, value in cpu.items())
+            + f"; sum {total:.0f} = {100.0 * total / (cores * lockstep['wall_per_step_us']):.0f} % of {cores} CPUs"
+        )
     if results.get("node_peak_rss_mib"):
         rss = ", ".join(f"{name} {value:.0f}" for name, value in results["node_peak_rss_mib"].items())
         lines.append(f"node peak RSS (MiB, VmHWM): {rss}")

@@ -197,6 +197,10 @@ class NodeProcesses:
         self.processes: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         self.peak_rss_mib: dict[str, float] = {}
+        #: Each node's CPU time (all threads, user + system) at its latest sample, and at its first
+        #: sample once the episode was stepping, s.
+        self.cpu_s: dict[str, float] = {}
+        self.cpu_at_stepping_s: dict[str, float] = {}
 
     def start(self, name: str, params_file: Path, environment: dict, log_directory: Path, capture_stdout: bool = False) -> subprocess.Popen:
         log = log_directory / f"{name}.log"
@@ -224,12 +228,16 @@ class NodeProcesses:
                 return name, code
         return None
 
-    def sample_peak_rss(self, names: Sequence[str] | None = None) -> None:
-        """Read the peak RSS of the (named) nodes still running into :attr:`peak_rss_mib`.
+    def sample_usage(self, names: Sequence[str] | None = None, stepping: bool = False) -> None:
+        """Read the peak RSS and CPU time of the (named) nodes still running.
 
-        A node that ends by itself (the simulator, at the end of its episode) takes its
-        /proc/<pid>/status with it, so the launcher samples every node while it waits; VmHWM only
-        grows, so the last sample is the peak up to then.
+        A node that ends by itself (the simulator, at the end of its episode) takes its /proc
+        entry with it, so the launcher samples every node while it waits; VmHWM only grows, so the
+        last sample is the peak up to then.
+
+        Args:
+            names: The nodes to sample (default: all).
+            stepping: The episode is stepping: a node's first such sample starts its CPU window.
         """
         for name in self.processes if names is None else names:
             process = self.processes.get(name)
@@ -237,10 +245,25 @@ class NodeProcesses:
                 peak = read_peak_rss_mib(process.pid)
                 if peak is not None:
                     self.peak_rss_mib[name] = peak
+                cpu = read_cpu_seconds(process.pid)
+                if cpu is not None:
+                    self.cpu_s[name] = cpu
+                    if stepping:
+                        self.cpu_at_stepping_s.setdefault(name, cpu)
+
+    def cpu_per_step_us(self, steps: int) -> dict[str, float]:
+        """Each node's CPU time from its first stepping sample to its last sample, per step, µs."""
+        if steps <= 0:
+            return {}
+        return {
+            name: round(1e6 * (self.cpu_s[name] - start) / steps, 1)
+            for name, start in self.cpu_at_stepping_s.items()
+            if name in self.cpu_s
+        }
 
     def stop(self, names: Sequence[str]) -> None:
         """SIGINT the named nodes, wait, SIGKILL what is left (their peak RSS is read first)."""
-        self.sample_peak_rss(names)
+        self.sample_usage(names)
         for name in names:
             process = self.processes.get(name)
             if process is not None and process.poll() is None:
@@ -279,6 +302,22 @@ def read_peak_rss_mib(pid: int) -> float | None:
     except (OSError, ValueError, IndexError):
         return None
     return None
+
+
+def read_cpu_seconds(pid: int) -> float | None:
+    """CPU time of every thread of process ``pid`` so far (user + system, /proc/<pid>/stat), s.
+
+    Returns:
+        The time (clock-tick resolution, 10 ms here), None where unreadable.
+    """
+    try:
+        with open(f"/proc/{pid}/stat") as stream:
+            text = stream.read()
+        # The command name, in parentheses, may hold spaces: fields count from after it (state = 3).
+        fields = text[text.rindex(")") + 2 :].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def check_bag_path(parser: OneLineParser, bag: Path) -> None:
@@ -364,7 +403,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"avoidman-launch: error: episode did not finish within {arguments.timeout:.0f} s", file=sys.stderr)
                 nodes.stop(NODE_NAMES)
                 return 1
-            nodes.sample_peak_rss()
+            nodes.sample_usage(stepping=stepping.is_set())
             time.sleep(0.05)
     except KeyboardInterrupt:
         interrupted = True
@@ -389,6 +428,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary["graph_wall_time"] = time.perf_counter() - started
     summary["ros_domain_id"] = domain_id
     summary["node_peak_rss_mib"] = {name: round(value, 1) for name, value in nodes.peak_rss_mib.items()}
+    # Sampled every 50 ms, so each end of the window may miss up to 50 ms of a node's work.
+    summary["node_cpu_per_step_us"] = nodes.cpu_per_step_us(int(summary.get("steps", 0)))
     print(format_summary(summary))
     print(f"  bag: {bag}")
     if arguments.json is not None:

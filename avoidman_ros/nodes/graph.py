@@ -567,6 +567,9 @@ def run_node(
     except rclpy_implementation.RCLError as error:
         print(f"{name}: error: {describe_ros_arguments_error(error)}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
     node = None
     try:
         node = factory()
@@ -578,6 +581,17 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    except (KeyboardInterrupt, ExternalShutdownException, rclpy_implementation.RCLError) as error:
+        # Ctrl-C while the node is still being built (a cold start compiles its kernels for tens
+        # of seconds on a slow host) stops it as cleanly as Ctrl-C while it spins: status 0.
+        # rclpy's SIGINT handler shuts the context down, so what is built next raises RCLError
+        # ("context is invalid"); with the context still up, an RCLError is a real failure.
+        if isinstance(error, rclpy_implementation.RCLError) and rclpy.ok():
+            raise
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        return 0
     # Everything built so far (rclpy, numba, pinocchio, the warmed kernels: ~130 000 objects)
     # lives to the end: keep it out of the collector, whose full passes took 33 ms each.
     gc.collect()
