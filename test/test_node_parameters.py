@@ -49,10 +49,15 @@ def context_shut_down():
     rclpy.get_default_context().try_shutdown()  # what rclpy's SIGINT handler does
     node.create_publisher(String, "/late", 10)  # RCLError: the context is invalid
 
+def compilation_cut_short():
+    rclpy.get_default_context().try_shutdown()
+    raise RuntimeError("no compiled object yet")  # numba, when the interrupt landed in a compilation
+
 def broken():
     raise rclpy_implementation.RCLError("a real failure")
 
-print(run_node("interrupted", interrupted, []), run_node("context_shut_down", context_shut_down, []), flush=True)
+print(run_node("interrupted", interrupted, []), run_node("context_shut_down", context_shut_down, []),
+      run_node("compilation_cut_short", compilation_cut_short, []), flush=True)
 try:
     run_node("broken", broken, [])
 except rclpy_implementation.RCLError as error:
@@ -68,5 +73,5 @@ def test_ctrl_c_while_the_node_is_still_being_built_stops_it_cleanly():
         completed = network.run([sys.executable, "-c", INTERRUPTED_FACTORIES], capture_output=True, text=True,
                                 timeout=120, env=node_environment(203))
     assert completed.returncode == 0, completed.stderr[-3000:]
-    assert completed.stdout.splitlines() == ["0 0", "raised a real failure"], completed.stdout + completed.stderr[-3000:]
+    assert completed.stdout.splitlines() == ["0 0 0", "raised a real failure"], completed.stdout + completed.stderr[-3000:]
     assert "Traceback" not in completed.stderr, completed.stderr[-3000:]

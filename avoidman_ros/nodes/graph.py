@@ -581,28 +581,30 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException, rclpy_implementation.RCLError) as error:
+    except (KeyboardInterrupt, Exception) as error:
         # Ctrl-C while the node is still being built (a cold start compiles its kernels for tens
         # of seconds on a slow host) stops it as cleanly as Ctrl-C while it spins: status 0.
-        # rclpy's SIGINT handler shuts the context down, so what is built next raises RCLError
-        # ("context is invalid"); with the context still up, an RCLError is a real failure.
-        if isinstance(error, rclpy_implementation.RCLError) and rclpy.ok():
+        # rclpy's SIGINT handler shuts the context down, so what is built next fails: RCLError
+        # ("context is invalid"), or numba's "no compiled object yet" when the interrupt landed
+        # in a compilation. With the context still up, an exception is a real failure.
+        if not isinstance(error, (KeyboardInterrupt, ExternalShutdownException)) and rclpy.ok():
             raise
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
         return 0
-    # Everything built so far (rclpy, numba, pinocchio, the warmed kernels: ~130 000 objects)
-    # lives to the end: keep it out of the collector, whose full passes took 33 ms each.
-    gc.collect()
-    gc.freeze()
-    # rclpy's EventsExecutor (C++) dispatches callbacks as they arrive; the Python
-    # SingleThreadedExecutor rebuilds its wait set on every spin and, measured with py-spy in a
-    # lockstep run, spent 27–44 % of each node's CPU time there.
-    # (spin_once in a loop: in rclpy 7.1.6 EventsExecutor.spin() never fires steady-clock timers.)
-    executor = EventsExecutor()
-    executor.add_node(node)
+    executor = None
     try:
+        # Everything built so far (rclpy, numba, pinocchio, the warmed kernels: ~130 000 objects)
+        # lives to the end: keep it out of the collector, whose full passes took 33 ms each.
+        gc.collect()
+        gc.freeze()
+        # rclpy's EventsExecutor (C++) dispatches callbacks as they arrive; the Python
+        # SingleThreadedExecutor rebuilds its wait set on every spin and, measured with py-spy in a
+        # lockstep run, spent 27–44 % of each node's CPU time there.
+        # (spin_once in a loop: in rclpy 7.1.6 EventsExecutor.spin() never fires steady-clock timers.)
+        executor = EventsExecutor()
+        executor.add_node(node)
         if spin is None:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
@@ -610,9 +612,13 @@ def run_node(
             spin(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except rclpy_implementation.RCLError:
+        if rclpy.ok():
+            raise  # a Ctrl-C just before the executor existed leaves the context invalid: not an error
     finally:
         wait_for_acknowledgements(node)
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
