@@ -115,7 +115,7 @@ def test_cpu_share_splits_elapsed_ticks_into_busy_stolen_and_idle(tmp_path):
 
 
 def test_lockstep_pairs_subtract_within_each_back_to_back_triple():
-    from avoidman_ros.bench.graph import lockstep_pairs, median_probe
+    from avoidman_ros.bench.graph import lockstep_pairs
 
     probes = [{"median_us": 300.0}, {"median_us": 500.0}, {"error": "discovery failed"}, {"median_us": 400.0}]
     inprocess = [{"wall_per_step_us": 700.0}, {"wall_per_step_us": 1000.0}, {"wall_per_step_us": 800.0}, {"error": "x"}]
@@ -124,9 +124,10 @@ def test_lockstep_pairs_subtract_within_each_back_to_back_triple():
     # Triples 3 (failed probe) and 4 (failed in-process run) are left out.
     assert [pair["overhead_per_step_us"] for pair in pairs] == [1800.0, 2100.0]
     assert [pair["roundtrip_us"] for pair in pairs] == [300.0, 500.0]
-    chosen = median_probe(probes)
+    chosen = median_run(probes, key="median_us")  # the probes' median, as the bench reports it
     assert chosen["median_us"] == 400.0 and chosen["runs_median_us"] == [300.0, 500.0, 400.0]
-    assert median_probe([{"error": "no echo"}]) == {"error": "no echo"}
+    assert "runs_realtime_factor" not in chosen  # probes are not episodes
+    assert median_run([{"error": "no echo"}], key="median_us") == {"error": "no echo"}
 
 
 def test_report_prints_the_pairs_and_the_host_share():

@@ -45,17 +45,6 @@ def lockstep_pairs(probes: list[dict], inprocess_runs: list[dict], graph_runs: l
     return pairs
 
 
-def median_probe(probes: list[dict]) -> dict:
-    """The round-trip probe with the median ``median_us`` (lower middle), with every probe's
-    median as ``runs_median_us``; the first error if every probe failed."""
-    good = sorted((probe for probe in probes if "error" not in probe), key=lambda probe: probe["median_us"])
-    if not good:
-        return dict(probes[0])
-    chosen = dict(good[(len(good) - 1) // 2])
-    chosen["runs_median_us"] = [probe["median_us"] for probe in probes if "error" not in probe]
-    return chosen
-
-
 def random_domain_id() -> int:
     """A domain id for one benchmark run (1..232)."""
     return random.SystemRandom().randint(1, MAX_DOMAIN_ID)

@@ -60,7 +60,7 @@ def summarise(wall_s: Sequence[float], cpu_s: Sequence[float]) -> Stats:
 
 def median_run(runs: Sequence[dict], key: str = "wall_per_step_us") -> dict:
     """The run whose ``key`` is the median of ``runs`` (the lower middle one for an even count),
-    with every run's ``key`` and realtime factor attached as ``runs_<key>`` and
+    with every run's ``key`` and (for episodes) realtime factor attached as ``runs_<key>`` and
     ``runs_realtime_factor``.
 
     A whole episode is one sample of a noisy machine (on the 2-core VM repeated episodes varied
@@ -80,7 +80,8 @@ def median_run(runs: Sequence[dict], key: str = "wall_per_step_us") -> dict:
     ordered = sorted(good, key=lambda run: run[key])
     chosen = dict(ordered[(len(ordered) - 1) // 2])
     chosen[f"runs_{key}"] = [run[key] for run in good]
-    chosen["runs_realtime_factor"] = [run.get("realtime_factor") for run in good]
+    if any("realtime_factor" in run for run in good):  # episodes, not round-trip probes
+        chosen["runs_realtime_factor"] = [run.get("realtime_factor") for run in good]
     return chosen
 
 

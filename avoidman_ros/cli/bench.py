@@ -128,7 +128,7 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
         probes.append(graph.measure_dds_roundtrip(settings["dds_count"]))
         inprocess_runs.append(compute.run_inprocess_episode("planar_af", "multi_preview", lockstep_s))
         graph_runs.append(graph.run_launch("planar_af", "multi_preview", overrides))
-    results["dds_roundtrip_us"] = graph.median_probe(probes)
+    results["dds_roundtrip_us"] = median_run(probes, key="median_us")
     lockstep = median_run(graph_runs)
     if "error" not in lockstep:
         lockstep["hops"] = graph.LOCKSTEP_HOPS
