@@ -134,8 +134,7 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
         lockstep["hops"] = graph.LOCKSTEP_HOPS
         pairs = graph.lockstep_pairs(probes, inprocess_runs, graph_runs)
         if pairs:
-            overheads = sorted(pair["overhead_per_step_us"] for pair in pairs)
-            lockstep["overhead_per_step_us"] = overheads[(len(overheads) - 1) // 2]
+            lockstep["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")["overhead_per_step_us"]
             lockstep["pairs"] = pairs
         computes = lockstep.get("node_compute_us", {})
         if computes and "error" not in computes:
