@@ -3,8 +3,11 @@
 ``python test/message_agent.py SPEC.json OUT.json``; SPEC is one of
 
 * ``{"role": "inject", "at_step": k, "step_s": h, "joint_names": [...], "subscribers": {topic: n},
-  "messages": [[topic, kind], ...]}``: at the first joint state with index ≥ k, publish each bad
-  message (built by :func:`build`, stamped relative to that state) once, then write OUT and exit.
+  "messages": [[topic, kind], ...], "receivers": {topic: [node, ...]}}``: at the first joint state
+  with index ≥ k, publish each bad message (built by :func:`build`, stamped relative to that state)
+  once, then write OUT and exit. Each message is sent only once the previous one shows in the
+  ``/diagnostics`` rejection counts of every node listed for its topic (or after
+  :data:`CONFIRM_TIMEOUT_S`; OUT then lists it under ``unconfirmed``).
 * ``{"role": "controller", "step_s": h, "joint_names": [...], "script": {"<k>": [kind, ...]}}``:
   answer state k of a lone simulator with the listed commands (``valid``, ``non_finite``,
   ``wrong_length``, ``wrong_joint_names``, ``stale_stamp``, ``future_stamp``; no entry: silence),
@@ -48,6 +51,8 @@ TYPES = {
 }
 FUTURE_S = 100.0
 STALE_STEPS = 5
+#: Longest wait for the receivers to count one bad message, s of wall time.
+CONFIRM_TIMEOUT_S = 10.0
 
 
 def _stamp(kind: str, stamp_ns: int, step_ns: int) -> int:
@@ -135,15 +140,23 @@ def main() -> int:
     states: list[tuple[int, list[float], list[float], float]] = []
     statuses: list[dict] = []
     result: dict = {"states": states, "statuses": statuses}
-    node.create_subscription(
-        DiagnosticArray, graph.DIAGNOSTICS,
-        lambda m: statuses.extend(
-            {"stamp_ns": messages.time_nanoseconds(m.header.stamp), "name": s.name, "level": ord(s.level) if isinstance(s.level, bytes) else int(s.level),
-             "message": s.message, "values": {v.key: v.value for v in s.values}}
-            for s in m.status
-        ),
-        graph.SENSOR_QOS,
-    )
+    rejected: dict[str, dict[str, int]] = {}  # node -> kind -> its highest count so far
+
+    def on_diagnostics(message: DiagnosticArray) -> None:
+        for status in message.status:
+            values = {v.key: v.value for v in status.values}
+            statuses.append({
+                "stamp_ns": messages.time_nanoseconds(message.header.stamp), "name": status.name,
+                "level": ord(status.level) if isinstance(status.level, bytes) else int(status.level),
+                "message": status.message, "values": values,
+            })
+            counts = rejected.setdefault(status.name, {})
+            for key, value in values.items():
+                if key.startswith("rejected_"):
+                    counts[key[len("rejected_"):]] = max(counts.get(key[len("rejected_"):], 0), int(value))
+
+    # Reliable: a status that shows a rejection is sent once, when the count changes.
+    node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, on_diagnostics, graph.COMMAND_QOS)
     node.create_subscription(String, graph.SUMMARY, lambda m: result.__setitem__("summary", json.loads(m.data)), graph.LATCHED_QOS)
     wanted = spec.get("subscribers", {graph.JOINT_COMMAND: 1})
     deadline = time.monotonic() + 60.0
@@ -168,12 +181,29 @@ def main() -> int:
                 due = [s for s in states if round(s[0] / step_ns) >= spec["at_step"]]
                 if due:
                     stamp = due[0][0]
+                    # Paced by the receivers' counts, not by a fixed interval: the nodes read
+                    # best effort and keep the last 5 samples, so on a host that stalls a node for
+                    # tens of ms a burst (with the graph's own traffic) pushed a bad message out
+                    # before it was taken, and a count came out one short in a CI run.
+                    expected = {name: dict(counts) for name, counts in rejected.items()}
+                    unconfirmed: list = []
                     for topic, kind in spec["messages"]:
+                        receivers = spec.get("receivers", {}).get(topic, [])
+                        for name in receivers:
+                            counts = expected.setdefault(name, {})
+                            counts[kind] = counts.get(kind, 0) + 1
                         publishers[topic].publish(build(topic, kind, stamp, step_ns, names))
-                        # Paced: sensor-data subscriptions keep the last 5 messages, and a burst
-                        # (plus the graph's own traffic) could push one out before it is taken.
-                        time.sleep(0.01)
+                        give_up = time.monotonic() + CONFIRM_TIMEOUT_S
+                        while rclpy.ok():
+                            lacking = [name for name in receivers if rejected.get(name, {}).get(kind, 0) < expected[name][kind]]
+                            if not lacking:
+                                break
+                            if time.monotonic() > give_up:
+                                unconfirmed.append([topic, kind, lacking])
+                                break
+                            rclpy.spin_once(node, timeout_sec=0.005)
                     result["injected_at_ns"] = stamp
+                    result["unconfirmed"] = unconfirmed
                     # Reliable publishers: wait until every subscriber has acknowledged.
                     for publisher in publishers.values():
                         publisher.wait_for_all_acked(RosDuration(seconds=10))

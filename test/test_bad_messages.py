@@ -102,23 +102,34 @@ INJECTED = [
     *[(graph.JOINT_STATES, kind) for kind in ("non_finite", "wrong_length", "wrong_joint_names", "stale_stamp", "future_stamp")],
     *[(graph.JOINT_COMMAND, kind) for kind in ("non_finite", "stale_stamp", "future_stamp")],
 ]
+#: The nodes that validate and count each injected topic (the recorder only records).
+RECEIVERS = {
+    graph.PLANNER_IMAGINARY: ["controller"],
+    graph.CAMERA_TARGETS: ["planner", "controller"],
+    graph.CAMERA_OBSTACLES: ["planner"],
+    graph.JOINT_STATES: ["camera_window", "planner", "controller"],
+    graph.JOINT_COMMAND: ["simulator"],
+}
 
 
 def test_graph_rejects_bad_messages_and_the_episode_is_unchanged(network, tmp_path):
-    # 8 s (266 steps): the injection from step 30 takes ~0.2 s of wall time, ~70 steps of a graph
-    # at 10x real time; with 4 s the last bad commands could arrive after the episode ended.
+    # 8 s (266 steps): the injection from step 30 sends each message once the previous one is
+    # counted, a step or two each (~40 steps); with 4 s and a fixed 10 ms pace the last bad
+    # commands could arrive after the episode ended.
     overrides = ["simulation.duration_s=8.0"]
     # The agent subscribes /joint_states too: the simulator waits for it as well.
     parameters = {"simulator": {"expected_subscribers": ["/joint_states:5", "/clock:4", "/avoidman/summary:1", "/diagnostics:1"]}}
     run = Graph(network, tmp_path, SCENARIO, MODE, overrides, parameters, seed=SEED)
     subscribers = {graph.JOINT_STATES: 4, graph.PLANNER_IMAGINARY: 2, graph.CAMERA_TARGETS: 3, graph.CAMERA_OBSTACLES: 2, graph.JOINT_COMMAND: 2}
     with run:
-        agent = run_agent(network, run, {"role": "inject", "at_step": 30, "subscribers": subscribers, "messages": INJECTED}, "agent")
+        agent = run_agent(network, run, {"role": "inject", "at_step": 30, "subscribers": subscribers, "messages": INJECTED, "receivers": RECEIVERS}, "agent")
         summary = run.wait_simulator()
         assert agent.wait(timeout=60) == 0, run.log_tail("agent")
         alive = {name: run.processes[name].poll() is None for name in ("camera_window", "planner", "controller", "recorder")}
     assert alive == dict.fromkeys(alive, True)
-    assert "injected_at_ns" in json.loads((tmp_path / "agent_out.json").read_text())
+    injection = json.loads((tmp_path / "agent_out.json").read_text())
+    assert "injected_at_ns" in injection
+    assert injection["unconfirmed"] == []  # [topic, kind, nodes that never counted it]
 
     expected = run_episode(load_scenario(SCENARIO, overrides), MODE, seed=SEED).summary
     for key, value in expected.items():

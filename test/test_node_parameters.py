@@ -75,3 +75,43 @@ def test_ctrl_c_while_the_node_is_still_being_built_stops_it_cleanly():
     assert completed.returncode == 0, completed.stderr[-3000:]
     assert completed.stdout.splitlines() == ["0 0 0", "raised a real failure"], completed.stdout + completed.stderr[-3000:]
     assert "Traceback" not in completed.stderr, completed.stderr[-3000:]
+
+
+#: A node module run as ``python -m`` (as the launcher runs the nodes) whose constructor is
+#: interrupted inside an ``exec`` of source text, where a Ctrl-C lands when it comes during the
+#: imports of a cold start (``dataclasses`` and ``namedtuple`` build their methods with exec).
+#: And one interrupted inside a C callback (llvmlite's object-cache notice during a compilation),
+#: where ctypes swallows the interrupt and prints it as "Exception ignored ...".
+INTERRUPTED_IN_EXEC = """
+import ctypes
+import sys
+import rclpy
+from avoidman_ros.nodes.graph import run_node
+
+def interrupted_in_exec():
+    exec("raise KeyboardInterrupt")
+
+def raise_interrupt():
+    raise KeyboardInterrupt
+
+def interrupted_in_callback():
+    ctypes.CFUNCTYPE(None)(raise_interrupt)()
+    rclpy.get_default_context().try_shutdown()  # what rclpy's SIGINT handler did
+    raise RuntimeError("no compiled object yet")
+
+sys.exit(run_node("interrupted_in_callback", interrupted_in_callback, []) or run_node("interrupted_in_exec", interrupted_in_exec, []))
+"""
+
+
+def test_ctrl_c_inside_an_exec_or_a_c_callback_exits_0_quietly_under_python_m(tmp_path):
+    """CPython marks an interrupt that left an exec of source text as unhandled even once caught,
+    and ``python -m`` then re-raises SIGINT at exit (status −2, no output); run_node clears it.
+    One swallowed in a C callback prints no traceback."""
+    (tmp_path / "interrupted_node.py").write_text(INTERRUPTED_IN_EXEC)
+    environment = node_environment(204)
+    environment["PYTHONPATH"] = f"{tmp_path}:{CONFIG.parent.parent}"
+    with PrivateNetwork() as network:
+        completed = network.run([sys.executable, "-m", "interrupted_node"], capture_output=True, text=True,
+                                timeout=120, env=environment, cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr[-3000:]
+    assert completed.stdout == "" and completed.stderr == "", completed.stderr[-3000:]

@@ -544,6 +544,34 @@ def wait_for_acknowledgements(node: Node, timeout_s: float = ACKNOWLEDGEMENT_TIM
             return
 
 
+def shut_down_rclpy() -> None:
+    """``rclpy.try_shutdown()``, for a context that rclpy's SIGINT handler may shut down meanwhile.
+
+    The handler's thread calls ``rcl_shutdown`` itself, so between ``try_shutdown``'s check and its
+    own ``rcl_shutdown`` the context can be gone: ``RCLError: rcl_shutdown already called``, a
+    traceback on a Ctrl-C during a cold start. A context shut down either way is what we want.
+    """
+    try:
+        rclpy.try_shutdown()
+    except rclpy_implementation.RCLError:
+        if rclpy.ok():
+            raise
+
+
+def forget_handled_interrupt() -> None:
+    """Undo CPython's record of a Ctrl-C that escaped an ``exec`` or ``eval`` of source text.
+
+    CPython (3.11, ``Python/pythonrun.c``: ``run_eval_code_obj``) marks a ``KeyboardInterrupt``
+    leaving any evaluation of source text as unhandled, even when an outer ``except`` catches it,
+    and ``python -m`` then ends by re-raising SIGINT: status −2 instead of the returned one.
+    Imports run such text (``dataclasses`` and ``collections.namedtuple`` build their methods with
+    ``exec``), so a Ctrl-C during a cold start's imports ended about half of the stopped nodes
+    with −2. The same function clears the mark at the start of every evaluation, so evaluating
+    nothing clears it.
+    """
+    exec("")
+
+
 def run_node(
     name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None = None
 ) -> int:
@@ -558,6 +586,23 @@ def run_node(
     Returns:
         Exit status: 0, or 2 for invalid arguments or parameters (one line on stderr).
     """
+    previous_hook = sys.unraisablehook
+
+    def drop_interrupts(unraisable: Any) -> None:
+        # A Ctrl-C that lands in a C callback (llvmlite's object-cache notice while numba
+        # compiles) is swallowed there and printed as "Exception ignored ...": a traceback for a
+        # stop that rclpy's handler carries out anyway.
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            previous_hook(unraisable)
+
+    sys.unraisablehook = drop_interrupts
+    try:
+        return _run_node(name, factory, args, spin)
+    finally:
+        sys.unraisablehook = previous_hook
+
+
+def _run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None) -> int:
     try:
         check_parameter_files(sys.argv if args is None else args)
         init_rclpy_quietly(args)
@@ -568,7 +613,8 @@ def run_node(
         print(f"{name}: error: {describe_ros_arguments_error(error)}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
+        shut_down_rclpy()
+        forget_handled_interrupt()
         return 0
     node = None
     try:
@@ -579,7 +625,7 @@ def run_node(
         print(f"{name}: error: {message}", file=sys.stderr)
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down_rclpy()
         return 2
     except (KeyboardInterrupt, Exception) as error:
         # Ctrl-C while the node is still being built (a cold start compiles its kernels for tens
@@ -591,7 +637,8 @@ def run_node(
             raise
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down_rclpy()
+        forget_handled_interrupt()
         return 0
     executor = None
     try:
@@ -620,5 +667,6 @@ def run_node(
         if executor is not None:
             executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        shut_down_rclpy()
+    forget_handled_interrupt()
     return 0
