@@ -115,3 +115,51 @@ def test_ctrl_c_inside_an_exec_or_a_c_callback_exits_0_quietly_under_python_m(tm
                                 timeout=120, env=environment, cwd=tmp_path)
     assert completed.returncode == 0, completed.stderr[-3000:]
     assert completed.stdout == "" and completed.stderr == "", completed.stderr[-3000:]
+
+
+#: A node whose constructor compiles a kernel and gets a Ctrl-C in the middle of a compiler pass.
+INTERRUPTED_IN_COMPILATION = """
+import signal
+import numba
+from numba.core import event
+from avoidman_ros.nodes.graph import run_node
+
+class InterruptOnce(event.Listener):
+    sent = False
+
+    def on_start(self, event_):
+        if not self.sent:
+            self.sent = True
+            signal.raise_signal(signal.SIGINT)  # as Ctrl-C arrives: rclpy's handler, then Python's
+
+    def on_end(self, event_):
+        pass
+
+@numba.njit(cache=False)
+def kernel(x):
+    return 2.0 * x + 1.0
+
+compiled = []
+
+def compiling():
+    with event.install_listener("numba:run_pass", InterruptOnce()):
+        try:
+            kernel(1.0)
+        finally:
+            compiled.append(len(kernel.overloads))
+    return None
+
+print(run_node("compiling", compiling, []), compiled, flush=True)
+"""
+
+
+def test_ctrl_c_during_a_compilation_surfaces_once_the_kernel_is_compiled():
+    """llvmlite aborts on an exception between an LLVM call and its ownership bookkeeping (a
+    double free in 1 of ~100 cold-start interrupts): the interrupt waits for the compiler lock's
+    release, then stops the node (status 0) before its constructor goes on."""
+    with PrivateNetwork() as network:
+        completed = network.run([sys.executable, "-c", INTERRUPTED_IN_COMPILATION], capture_output=True, text=True,
+                                timeout=120, env=node_environment(205))
+    assert completed.returncode == 0, completed.stderr[-3000:]
+    assert completed.stdout.splitlines() == ["0 [1]"], completed.stdout + completed.stderr[-3000:]
+    assert completed.stderr == "", completed.stderr[-3000:]

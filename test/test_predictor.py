@@ -107,3 +107,28 @@ def test_invalid_parameters():
         ConfigurationPredictor(3, STEP_S)
     with pytest.raises(ValueError, match="step_s"):
         ConfigurationPredictor(1, 0.0)
+
+
+def _numpy_predictions(q, history, a, order, m):
+    """The predictor's former numpy path: the reference its compiled kernel must equal exactly."""
+    first_difference = q - history[m - 1]
+    predictions = q + np.multiply.outer(a, first_difference)
+    if order == 2:
+        second_difference = first_difference - (history[m - 1] - history[2 * m - 1])
+        predictions += np.multiply.outer(0.5 * a * a, second_difference)
+    return predictions
+
+
+@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("difference_steps", [1, 3, 20])
+def test_compiled_predictions_equal_the_numpy_path_bit_for_bit(order, difference_steps):
+    rng = np.random.default_rng(7 + 10 * order + difference_steps)
+    predictor = ConfigurationPredictor(order, STEP_S, difference_steps)
+    for _ in range(50):
+        n = int(rng.integers(2, 9))
+        q = rng.uniform(-3.0, 3.0, n)
+        history = q + rng.normal(0.0, 0.05, (2 * difference_steps + 2, n))
+        horizons = np.sort(rng.uniform(0.0, 2.0, int(rng.integers(1, 5))))
+        a = horizons / predictor.difference_s
+        expected = _numpy_predictions(q, history, a, order, difference_steps)
+        np.testing.assert_array_equal(predictor.compute_predictions(q, history, horizons), expected)

@@ -49,6 +49,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from avoidman_ros.core.compiled import kernel
+
 #: Orders the seeds use: 1 (001) and 2 (002).
 PREDICTOR_ORDERS = (1, 2)
 
@@ -143,16 +145,31 @@ class ConfigurationPredictor:
         a = np.asarray(horizons_s, dtype=float).reshape(-1) / self.difference_s
         if order == 0:
             return np.broadcast_to(q, (a.size, q.shape[0])).copy()
-        m = self.difference_steps
-        # Same polynomial as compute_coefficients, written with the backward differences
-        # δ q̇ = q(t) − q(t−δ) and δ² q̈ = q(t) − 2q(t−δ) + q(t−2δ): fewer operations, and no
-        # cancellation between the large (∝ a²) coefficients of eq.14.
-        first_difference = q - history[m - 1]
-        predictions = q + np.multiply.outer(a, first_difference)
-        if order == 2:
-            second_difference = first_difference - (history[m - 1] - history[2 * m - 1])
-            predictions += np.multiply.outer(0.5 * a * a, second_difference)
-        return predictions
+        # One compiled pass: the same operations in numpy were ~15 array calls, a third of a
+        # predictive controller step on this machine.
+        return _predict(q, history, a, order, self.difference_steps)
+
+
+@kernel
+def _predict(q, history, a, order, m):
+    """:math:`\hat q_i` for ``a`` = τ_i/δ (shape (p,)), ``order`` 1 or 2, differences over m rows.
+
+    The polynomial of :meth:`ConfigurationPredictor.compute_coefficients`, written with the
+    backward differences δ q̇ = q(t) − q(t−δ) and δ² q̈ = q(t) − 2q(t−δ) + q(t−2δ): fewer
+    operations, and no cancellation between the large (∝ a²) coefficients of eq.14. Each element is
+    rounded as numpy's ``q + a ⊗ δq̇ (+ (0.5·a·a) ⊗ δ²q̈)`` rounds it (no fused multiply-add).
+    """
+    count, n = a.shape[0], q.shape[0]
+    predictions = np.empty((count, n))
+    for j in range(n):
+        first_difference = q[j] - history[m - 1, j]
+        second_difference = first_difference - (history[m - 1, j] - history[2 * m - 1, j]) if order == 2 else 0.0
+        for i in range(count):
+            value = q[j] + a[i] * first_difference
+            if order == 2:
+                value = value + (0.5 * a[i]) * a[i] * second_difference
+            predictions[i, j] = value
+    return predictions
 
 
 def compute_loop_spectral_radius(

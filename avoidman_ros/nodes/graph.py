@@ -13,6 +13,7 @@ from __future__ import annotations
 import gc
 import os
 import re
+import signal
 import sys
 import tempfile
 import time
@@ -572,6 +573,64 @@ def forget_handled_interrupt() -> None:
     exec("")
 
 
+class InterruptOutsideCompilation:
+    """Python's SIGINT handler for the nodes: ``KeyboardInterrupt``, but never inside numba's compiler.
+
+    llvmlite is not safe against an exception at an arbitrary point: a Ctrl-C that surfaced
+    between an LLVM call and the Python bookkeeping of who owns the result aborted the node
+    (``free(): double free detected``, status −6, and once −11) in about 1 of 100 interrupts
+    during a cold start's compilations. While this thread holds numba's compiler lock the
+    interrupt is held back and raised as soon as the outermost lock is released, so Ctrl-C
+    still takes effect, after the kernel being compiled. rclpy's own handler, installed on top of
+    this one by ``rclpy.init``, chains to it and shuts the context down at once either way.
+    """
+
+    def __init__(self) -> None:
+        from numba.core import event
+        from numba.core.compiler_lock import global_compiler_lock
+
+        self._compiler_lock = global_compiler_lock
+        self.pending: bool = False
+        handler = self
+
+        class ReleaseListener(event.Listener):
+            def on_start(self, event_: Any) -> None:
+                pass
+
+            def on_end(self, event_: Any) -> None:
+                if handler.pending and not global_compiler_lock.is_locked():
+                    handler.pending = False
+                    raise KeyboardInterrupt
+
+        event.register("numba:compiler_lock", ReleaseListener())
+
+    def __call__(self, signal_number: int, frame: Any) -> None:
+        if self._compiler_lock.is_locked():
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+
+_interrupt_handler: InterruptOutsideCompilation | None = None
+
+
+def install_interrupt_handler() -> None:
+    """Install :class:`InterruptOutsideCompilation` once per process, before ``rclpy.init``.
+
+    Only over Python's default SIGINT handler, and only from the main thread: set after
+    ``rclpy.init``, ``signal.signal`` would replace rclpy's handler instead of sitting under it.
+    """
+    global _interrupt_handler
+    if _interrupt_handler is not None or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return
+    try:
+        handler = InterruptOutsideCompilation()
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:  # not the main thread
+        return
+    _interrupt_handler = handler
+
+
 def run_node(
     name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None = None
 ) -> int:
@@ -605,6 +664,7 @@ def run_node(
 def _run_node(name: str, factory: Callable[[], Node], args: list[str] | None, spin: Callable[[Any, Node], None] | None) -> int:
     try:
         check_parameter_files(sys.argv if args is None else args)
+        install_interrupt_handler()
         init_rclpy_quietly(args)
     except NodeConfigurationError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
