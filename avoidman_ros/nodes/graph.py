@@ -10,6 +10,7 @@ by re-publishing its cached answer instead of computing again, so a re-send neve
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
 import re
@@ -562,15 +563,21 @@ def shut_down_rclpy() -> None:
 def forget_handled_interrupt() -> None:
     """Undo CPython's record of a Ctrl-C that escaped an ``exec`` or ``eval`` of source text.
 
-    CPython (3.11, ``Python/pythonrun.c``: ``run_eval_code_obj``) marks a ``KeyboardInterrupt``
-    leaving any evaluation of source text as unhandled, even when an outer ``except`` catches it,
-    and ``python -m`` then ends by re-raising SIGINT: status −2 instead of the returned one.
-    Imports run such text (``dataclasses`` and ``collections.namedtuple`` build their methods with
-    ``exec``), so a Ctrl-C during a cold start's imports ended about half of the stopped nodes
-    with −2. The same function clears the mark at the start of every evaluation, so evaluating
-    nothing clears it.
+    CPython 3.11 (``Python/pythonrun.c``: ``run_eval_code_obj``) sets its global
+    ``_Py_UnhandledKeyboardInterrupt`` when a ``KeyboardInterrupt`` leaves any evaluation of source
+    text, even when an outer ``except`` catches it, and ``python -m`` (how the launcher starts the
+    nodes) then ends by re-raising SIGINT: status −2 instead of the returned one. Imports run
+    such text (``dataclasses`` and ``collections.namedtuple`` build their methods with ``exec``),
+    so a Ctrl-C during a cold start's imports ended about half of the stopped nodes with −2.
+    The interrupt has been handled here, so the flag is cleared. Later CPythons keep it inside
+    ``_PyRuntime`` (no symbol): there this does nothing. (A console script, as ``ros2 run``
+    starts, ends through ``sys.exit``, which exits before CPython looks at the flag.)
     """
-    exec("")
+    try:
+        flag = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt")
+    except ValueError:
+        return
+    flag.value = 0
 
 
 class InterruptOutsideCompilation:
