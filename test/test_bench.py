@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import builtins
 
+import pytest
+
 from avoidman_ros.bench import peer
 from avoidman_ros.bench.targets import TargetCheck, evaluate, format_checks
 from avoidman_ros.bench.timing import median_run
@@ -171,3 +173,35 @@ def test_dds_probe_times_real_round_trips_of_the_bytes_it_sent():
     assert result["lost"] == 0 and result["repetitions"] == count
     # A round trip is two deliveries: it cannot take less than the pinger's own CPU for it.
     assert 0.0 < result["cpu_median_us"] <= result["median_us"] <= result["p99_us"]
+
+
+def test_measure_interleaved_times_every_subject_in_rounds_without_its_preparation(monkeypatch):
+    from avoidman_ros.bench import timing
+
+    clock = {"now_s": 0.0}
+    monkeypatch.setattr(timing.time, "perf_counter", lambda: clock["now_s"])
+    monkeypatch.setattr(timing.time, "thread_time", lambda: clock["now_s"])
+    log = []
+
+    def advancing(name, seconds):
+        def call(i):
+            log.append((name, i))
+            clock["now_s"] += seconds
+        return call
+
+    subjects = {
+        "a": timing.TimedCall(advancing("a", 3e-6), 20),
+        "b": timing.TimedCall(advancing("b", 7e-6), 10, prepare=advancing("prepare b", 1e-3)),
+    }
+    stats = timing.measure_interleaved(subjects, rounds=5, warmup=2)
+
+    assert stats["a"].repetitions == 20 and stats["b"].repetitions == 10
+    assert stats["a"].median_us == pytest.approx(3.0) and stats["a"].p99_us == pytest.approx(3.0)
+    assert stats["b"].median_us == pytest.approx(7.0) and stats["b"].cpu_median_us == pytest.approx(7.0)  # not the 1 ms preparation
+    warmup = [("a", 0), ("a", 1), ("prepare b", 0), ("b", 0), ("prepare b", 1), ("b", 1)]
+    rounds = []
+    for r in range(5):
+        rounds += [("a", i) for i in range(4 * r, 4 * r + 4)]
+        for i in range(2 * r, 2 * r + 2):
+            rounds += [("prepare b", i), ("b", i)]
+    assert log == warmup + rounds

@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from avoidman_ros.bench.fixtures import Recording
-from avoidman_ros.bench.timing import Stats, measure
+from avoidman_ros.bench.timing import Stats, TimedCall, measure, measure_interleaved
 from avoidman_ros.core.controllers import make_controller
 from avoidman_ros.core.episode import build_controller_parameters, build_firas, build_planner, run_episode
 from avoidman_ros.core.planner import build_amsip_evaluator
@@ -21,22 +21,27 @@ TIMED_CONTROLLER_MODES = ("local", "potential", "single_preview", "multi_preview
 AMSIP_BATCH = 256
 
 
-def time_controller_steps(recording: Recording, repetitions: int) -> dict[str, Stats]:
+def controller_step_calls(recording: Recording, repetitions: int) -> dict[str, TimedCall]:
     """One ``compute_command`` per call, cycling through the recorded inputs, for every mode.
 
     The step is everything a controller does per period: pinocchio kinematics (task Jacobian,
     error, and for the potential mode link Jacobians and clearances), the DLS inverse and the
     null-space term.
     """
-    results = {}
     inputs = recording.controller_inputs
+    calls = {}
     for mode in TIMED_CONTROLLER_MODES:
         controller = make_controller(mode, recording.robot, build_controller_parameters(recording.scenario, mode))
-        results[mode] = measure(lambda i: controller.compute_command(inputs[i % len(inputs)]), repetitions)
-    return results
+        calls[mode] = TimedCall(lambda i, controller=controller: controller.compute_command(inputs[i % len(inputs)]), repetitions)
+    return calls
 
 
-def time_pinocchio_pseudo_inverse(recording: Recording, repetitions: int) -> Stats:
+def time_controller_steps(recording: Recording, repetitions: int) -> dict[str, Stats]:
+    """:func:`controller_step_calls`, every mode timed in the same rounds."""
+    return measure_interleaved(controller_step_calls(recording, repetitions))
+
+
+def pinocchio_pseudo_inverse_call(recording: Recording, repetitions: int) -> TimedCall:
     """The bare reference of the issue: pinocchio hand Jacobian + numpy pinv + projector."""
     robot = recording.robot
     model, data, frame = robot.model, robot.model.createData(), robot.hand_frame_id
@@ -52,7 +57,13 @@ def time_pinocchio_pseudo_inverse(recording: Recording, repetitions: int) -> Sta
         inverse = np.linalg.pinv(jacobian)
         _ = identity - inverse @ jacobian
 
-    return measure(step, repetitions)
+    return TimedCall(step, repetitions)
+
+
+def time_pinocchio_pseudo_inverse(recording: Recording, repetitions: int) -> Stats:
+    """:func:`pinocchio_pseudo_inverse_call`, timed alone."""
+    call = pinocchio_pseudo_inverse_call(recording, repetitions)
+    return measure(call.call, call.repetitions)
 
 
 def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[str, Stats]:

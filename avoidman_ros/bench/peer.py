@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from avoidman_ros.bench.fixtures import Recording
-from avoidman_ros.bench.timing import Stats, measure, summarise
+from avoidman_ros.bench.timing import Stats, TimedCall, measure_interleaved, summarise
 from avoidman_ros.core import encoding
 from avoidman_ros.core.episode import (
     ControlStage,
@@ -188,39 +188,38 @@ class PinkController:
         )
 
 
-def time_pink_solve(recording: Recording, repetitions: int) -> dict[str, Stats]:
+def pink_solve_calls(recording: Recording, repetitions: int) -> dict[str, TimedCall]:
     """pink's solve_ik for the hand frame task + posture task, no barriers (the issue's reference),
     per QP solver: ``solve`` alone (configuration updated outside the timing) and ``step``
     (update + solve, comparable with our controller step)."""
     robot, scenario = recording.robot, recording.scenario
     trajectory, h = scenario.trajectory, scenario.simulation.step_s
-    results = {}
+    calls = {}
     q_all, times = recording.configurations, recording.times_s
     for solver in available_solvers():
-        controller = PinkController(robot, q_all[0], h, solver=solver, use_barriers=False)
+        # One controller per figure: interleaved with other subjects, each keeps its own state.
+        for key, timed_update in (("pink_solve_ik_us", False), ("pink_step_us", True)):
+            controller = PinkController(robot, q_all[0], h, solver=solver, use_barriers=False)
 
-        def prepare(i: int) -> None:
-            k = i % len(q_all)
-            controller.update(q_all[k])
-            controller.set_target(trajectory.compute_target(times[k] + h))
+            def prepare(i: int, controller=controller) -> None:
+                k = i % len(q_all)
+                controller.update(q_all[k])
+                controller.set_target(trajectory.compute_target(times[k] + h))
 
-        wall, cpu = [], []
-        for i in range(repetitions + 5):
-            prepare(i)
-            c0, w0 = time.thread_time(), time.perf_counter()
-            controller.solve()
-            w1, c1 = time.perf_counter(), time.thread_time()
-            if i >= 5:
-                wall.append(w1 - w0)
-                cpu.append(c1 - c0)
-        results[f"pink_solve_ik_us[{solver}]"] = summarise(wall, cpu)
+            def step(i: int, controller=controller, prepare=prepare) -> None:
+                prepare(i)
+                controller.solve()
 
-        def step(i: int) -> None:
-            prepare(i)
-            controller.solve()
+            if timed_update:
+                calls[f"{key}[{solver}]"] = TimedCall(step, repetitions)
+            else:
+                calls[f"{key}[{solver}]"] = TimedCall(lambda i, controller=controller: controller.solve(), repetitions, prepare)
+    return calls
 
-        results[f"pink_step_us[{solver}]"] = measure(step, repetitions)
-    return results
+
+def time_pink_solve(recording: Recording, repetitions: int) -> dict[str, Stats]:
+    """:func:`pink_solve_calls`, timed in the same rounds."""
+    return measure_interleaved(pink_solve_calls(recording, repetitions))
 
 
 @dataclass

@@ -6,9 +6,10 @@ import datetime
 import os
 import platform
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -104,6 +105,63 @@ def measure(call: Callable[[int], object], repetitions: int, warmup: int = 5) ->
         wall.append(w1 - w0)
         cpu.append(c1 - c0)
     return summarise(wall, cpu)
+
+
+class TimedCall(NamedTuple):
+    """One subject of :func:`measure_interleaved`.
+
+    Attributes:
+        call: Timed as ``call(i)``.
+        prepare: Untimed, ``prepare(i)`` right before each ``call(i)`` (None: nothing).
+        repetitions: Timed calls.
+    """
+
+    call: Callable[[int], object]
+    repetitions: int
+    prepare: Callable[[int], object] | None = None
+
+
+def measure_interleaved(subjects: Mapping[str, TimedCall], rounds: int = 10, warmup: int = 5) -> dict[str, Stats]:
+    """Time several subjects over the same minutes: ``rounds`` rounds, each a block of every subject.
+
+    Measured one after the other, subjects that are compared (our controller modes, pink's solve,
+    the bare pinocchio reference) each met a different phase of a shared VM whose speed swung
+    1.7× within a minute: in one bench the ``local`` step took 38 µs and ``single_preview``, which
+    adds a few array operations to it, 61 µs. In rounds every subject samples every phase, while a
+    block of consecutive calls keeps each one as warm as when it is measured alone.
+
+    Args:
+        subjects: Name → what to time; each ``call(i)`` sees i = 0..repetitions−1 in order.
+        rounds: Rounds (each subject's repetitions are split into this many blocks).
+        warmup: Untimed calls of each subject before the first round.
+
+    Returns:
+        Name → the statistics of its timed calls.
+    """
+    wall: dict[str, list[float]] = {name: [] for name in subjects}
+    cpu: dict[str, list[float]] = {name: [] for name in subjects}
+    for subject in subjects.values():
+        for i in range(warmup):
+            if subject.prepare is not None:
+                subject.prepare(i)
+            subject.call(i)
+    wall_clock, cpu_clock = time.perf_counter, time.thread_time
+    for round_index in range(rounds):
+        for name, subject in subjects.items():
+            start = subject.repetitions * round_index // rounds
+            stop = subject.repetitions * (round_index + 1) // rounds
+            call, prepare = subject.call, subject.prepare
+            for i in range(start, stop):
+                if prepare is not None:
+                    prepare(i)
+                c0 = cpu_clock()
+                w0 = wall_clock()
+                call(i)
+                w1 = wall_clock()
+                c1 = cpu_clock()
+                wall[name].append(w1 - w0)
+                cpu[name].append(c1 - c0)
+    return {name: summarise(wall[name], cpu[name]) for name in subjects}
 
 
 def _cpu_model() -> str:

@@ -85,20 +85,22 @@ def _stats_dict(stats) -> dict:
 def _compute_figures(name: str, settings: dict, pink_version: str | None) -> dict:
     """Controller, reference, planner and AMSIP timings of one scenario."""
     from avoidman_ros.bench import compute, fixtures, peer as peer_module
+    from avoidman_ros.bench.timing import measure_interleaved
 
     _log(f"{name}: recording {settings['recording_s'][name]} s of a multi_preview episode")
     recording = fixtures.record(name, settings["recording_s"][name])
     figures: dict = {}
-    _log(f"{name}: controller steps")
-    figures["controller_step_us"] = {
-        mode: _stats_dict(s) for mode, s in compute.time_controller_steps(recording, settings["controller_repetitions"]).items()
-    }
-    figures["pinocchio_pinv_projector_us"] = _stats_dict(
-        compute.time_pinocchio_pseudo_inverse(recording, settings["reference_repetitions"])
-    )
+    # Our controller modes and the references they are compared with, timed in the same rounds.
+    _log(f"{name}: controller steps, pinocchio reference" + (", pink solve_ik (hand + posture tasks)" if pink_version else ""))
+    steps = compute.controller_step_calls(recording, settings["controller_repetitions"])
+    subjects = {f"controller_step_us[{mode}]": call for mode, call in steps.items()}
+    subjects["pinocchio_pinv_projector_us"] = compute.pinocchio_pseudo_inverse_call(recording, settings["reference_repetitions"])
     if pink_version:
-        _log(f"{name}: pink solve_ik (hand + posture tasks)")
-        for key, stats in peer_module.time_pink_solve(recording, settings["reference_repetitions"]).items():
+        subjects.update(peer_module.pink_solve_calls(recording, settings["reference_repetitions"]))
+    timed = measure_interleaved(subjects)
+    figures["controller_step_us"] = {mode: _stats_dict(timed[f"controller_step_us[{mode}]"]) for mode in steps}
+    for key, stats in timed.items():
+        if not key.startswith("controller_step_us["):
             figures[key] = _stats_dict(stats)
     _log(f"{name}: planner")
     for key, stats in compute.time_planner(recording, settings["planner_repetitions"]).items():
