@@ -139,17 +139,20 @@ class InterruptOnce(event.Listener):
 def kernel(x):
     return 2.0 * x + 1.0
 
-compiled = []
+compiled, interrupted = [], []
 
 def compiling():
     with event.install_listener("numba:run_pass", InterruptOnce()):
         try:
             kernel(1.0)
+        except KeyboardInterrupt:
+            interrupted.append(True)
+            raise
         finally:
             compiled.append(len(kernel.overloads))
     return None
 
-print(run_node("compiling", compiling, []), compiled, flush=True)
+print(run_node("compiling", compiling, []), compiled, interrupted, flush=True)
 """
 
 
@@ -161,5 +164,6 @@ def test_ctrl_c_during_a_compilation_surfaces_once_the_kernel_is_compiled():
         completed = network.run([sys.executable, "-c", INTERRUPTED_IN_COMPILATION], capture_output=True, text=True,
                                 timeout=120, env=node_environment(205))
     assert completed.returncode == 0, completed.stderr[-3000:]
-    assert completed.stdout.splitlines() == ["0 [1]"], completed.stdout + completed.stderr[-3000:]
+    # Compiled to the end, then interrupted: the KeyboardInterrupt left the kernel's first call.
+    assert completed.stdout.splitlines() == ["0 [1] [True]"], completed.stdout + completed.stderr[-3000:]
     assert completed.stderr == "", completed.stderr[-3000:]
