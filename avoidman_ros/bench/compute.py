@@ -20,6 +20,10 @@ TIMED_CONTROLLER_MODES = ("local", "potential", "single_preview", "multi_preview
 #: Batch size of ``amsip_batch_us_per_config``.
 AMSIP_BATCH = 256
 
+#: Sleep before each period of ``planner_generation_after_idle_us``, s: about what the planner node
+#: waits for its inputs in a lockstep step.
+PLANNER_IDLE_S = 0.003
+
 
 def controller_step_calls(recording: Recording, repetitions: int) -> dict[str, TimedCall]:
     """One ``compute_command`` per call, cycling through the recorded inputs, for every mode.
@@ -70,7 +74,13 @@ def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[
     """``planner_generation_us``: one planner period (1 GA generation for each of the p future
     times at the scenario's population, IK + AMSIP of every individual, niching, breeding and the
     reachability DP with its transition checks), cycling through the recorded measurements;
-    ``planner_candidates_us``: the IK + AMSIP part alone (all p populations in one batch)."""
+    ``planner_candidates_us``: the IK + AMSIP part alone (all p populations in one batch);
+    ``planner_generation_after_idle_us``: the period after :data:`PLANNER_IDLE_S` asleep, timed in
+    the same rounds as ``planner_generation_us``. On the shared AMD VM of 2026-12-20 the second
+    was 1.6–2.8× the first: a working set of megabytes was evicted from the caches within
+    milliseconds of not being touched, however that time was spent. A node waits for its inputs
+    every step, so this is the planner's speed in the graph, and the pair says how much of a
+    graph's overhead the host's caches account for."""
     scenario, robot = recording.scenario, recording.robot
     planner = build_planner(scenario, robot, "multi_preview", seed)
     measurements, configurations, times = recording.measurements, recording.configurations, recording.times_s
@@ -79,7 +89,10 @@ def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[
         k = i % len(measurements)
         planner.compute_plan(times[k], configurations[k], measurements[k].future_targets, measurements[k].seen_obstacles)
 
-    generation = measure(period, repetitions)
+    timed = measure_interleaved({
+        "planner_generation_us": TimedCall(period, repetitions),
+        "planner_generation_after_idle_us": TimedCall(period, repetitions, prepare=lambda i: time.sleep(PLANNER_IDLE_S)),
+    }, rounds=5)  # few rounds: the first hot period after an idle block starts cold
 
     def candidates(i: int) -> None:
         k = i % len(measurements)
@@ -91,7 +104,7 @@ def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[
         evaluator = planner.compute_evaluator(measurements[k].seen_obstacles)
         planner.compute_candidates(targets, parameters, branches, counts, configurations[k], evaluator)
 
-    return {"planner_generation_us": generation, "planner_candidates_us": measure(candidates, repetitions)}
+    return {**timed, "planner_candidates_us": measure(candidates, repetitions)}
 
 
 def time_amsip(recording: Recording, repetitions: int, batch_repetitions: int) -> dict[str, Stats]:

@@ -10,7 +10,9 @@ p99 over many repetitions on this machine (see README "Performance"):
 * ``controller_step_us`` per mode: one ``compute_command`` (pinocchio kinematics, DLS, N l);
 * ``planner_generation_us``: one planner period, p = 3 populations of 64 (IK + AMSIP of every
   individual, niching, breeding, reachability DP with its transition checks), and
-  ``planner_candidates_us``, the IK + AMSIP part alone;
+  ``planner_candidates_us``, the IK + AMSIP part alone, and ``planner_generation_after_idle_us``,
+  the period after 3 ms asleep as a node waits for its inputs (on a shared host the caches lose
+  the planner's data meanwhile);
 * ``amsip_eval_us`` (one configuration) and ``amsip_batch_us_per_config`` (a batch of 256);
 * ``episode_realtime_factor_inprocess`` (``avoidman-run``'s loop) and
   ``episode_realtime_factor_graph`` (``avoidman-launch`` in lockstep), with the graph's overhead
