@@ -158,7 +158,7 @@ print(run_node("compiling", compiling, []), compiled, interrupted, flush=True)
 
 def test_ctrl_c_during_a_compilation_surfaces_once_the_kernel_is_compiled():
     """llvmlite aborts on an exception between an LLVM call and its ownership bookkeeping (a
-    double free in 1 of ~100 cold-start interrupts): the interrupt waits for the compiler lock's
+    crash twice in 114 cold-start interrupts): the interrupt waits for the compiler lock's
     release, then stops the node (status 0) before its constructor goes on."""
     with PrivateNetwork() as network:
         completed = network.run([sys.executable, "-c", INTERRUPTED_IN_COMPILATION], capture_output=True, text=True,

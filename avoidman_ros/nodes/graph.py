@@ -584,9 +584,9 @@ class InterruptOutsideCompilation:
     """Python's SIGINT handler for the nodes: ``KeyboardInterrupt``, but never inside numba's compiler.
 
     llvmlite is not safe against an exception at an arbitrary point: a Ctrl-C that surfaced
-    between an LLVM call and the Python bookkeeping of who owns the result aborted the node
-    (``free(): double free detected``, status −6, and once −11) in about 1 of 100 interrupts
-    during a cold start's compilations. While this thread holds numba's compiler lock the
+    between an LLVM call and the Python bookkeeping of who owns the result crashed the node
+    twice in 114 interrupts during a cold start's compilations (status −6 with ``free(): double
+    free detected``, and −11). While this thread holds numba's compiler lock the
     interrupt is held back and raised as soon as the outermost lock is released, so Ctrl-C
     still takes effect, after the kernel being compiled. rclpy's own handler, installed on top of
     this one by ``rclpy.init``, chains to it and shuts the context down at once either way.
