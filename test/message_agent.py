@@ -41,6 +41,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from avoidman_ros.nodes import graph, messages  # noqa: E402
+from graph_harness import final_rejections  # noqa: E402
 
 TYPES = {
     graph.JOINT_STATES: JointState,
@@ -140,23 +141,16 @@ def main() -> int:
     states: list[tuple[int, list[float], list[float], float]] = []
     statuses: list[dict] = []
     result: dict = {"states": states, "statuses": statuses}
-    rejected: dict[str, dict[str, int]] = {}  # node -> kind -> its highest count so far
-
-    def on_diagnostics(message: DiagnosticArray) -> None:
-        for status in message.status:
-            values = {v.key: v.value for v in status.values}
-            statuses.append({
-                "stamp_ns": messages.time_nanoseconds(message.header.stamp), "name": status.name,
-                "level": ord(status.level) if isinstance(status.level, bytes) else int(status.level),
-                "message": status.message, "values": values,
-            })
-            counts = rejected.setdefault(status.name, {})
-            for key, value in values.items():
-                if key.startswith("rejected_"):
-                    counts[key[len("rejected_"):]] = max(counts.get(key[len("rejected_"):], 0), int(value))
-
     # Reliable: a status that shows a rejection is sent once, when the count changes.
-    node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, on_diagnostics, graph.COMMAND_QOS)
+    node.create_subscription(
+        DiagnosticArray, graph.DIAGNOSTICS,
+        lambda m: statuses.extend(
+            {"stamp_ns": messages.time_nanoseconds(m.header.stamp), "name": s.name, "level": ord(s.level) if isinstance(s.level, bytes) else int(s.level),
+             "message": s.message, "values": {v.key: v.value for v in s.values}}
+            for s in m.status
+        ),
+        graph.COMMAND_QOS,
+    )
     node.create_subscription(String, graph.SUMMARY, lambda m: result.__setitem__("summary", json.loads(m.data)), graph.LATCHED_QOS)
     wanted = spec.get("subscribers", {graph.JOINT_COMMAND: 1})
     deadline = time.monotonic() + 60.0
@@ -185,17 +179,17 @@ def main() -> int:
                     # best effort and keep the last 5 samples, so on a host that stalls a node for
                     # tens of ms a burst (with the graph's own traffic) pushed a bad message out
                     # before it was taken, and a count came out one short in a CI run.
-                    expected = {name: dict(counts) for name, counts in rejected.items()}
+                    receivers_of = spec.get("receivers", {})
+                    expected = {name: final_rejections(statuses, name) for names_ in receivers_of.values() for name in names_}
                     unconfirmed: list = []
                     for topic, kind in spec["messages"]:
-                        receivers = spec.get("receivers", {}).get(topic, [])
+                        receivers = receivers_of.get(topic, [])
                         for name in receivers:
-                            counts = expected.setdefault(name, {})
-                            counts[kind] = counts.get(kind, 0) + 1
+                            expected[name][kind] = expected[name].get(kind, 0) + 1
                         publishers[topic].publish(build(topic, kind, stamp, step_ns, names))
                         give_up = time.monotonic() + CONFIRM_TIMEOUT_S
                         while rclpy.ok():
-                            lacking = [name for name in receivers if rejected.get(name, {}).get(kind, 0) < expected[name][kind]]
+                            lacking = [name for name in receivers if final_rejections(statuses, name).get(kind, 0) < expected[name][kind]]
                             if not lacking:
                                 break
                             if time.monotonic() > give_up:

@@ -40,11 +40,6 @@ def controller_step_calls(recording: Recording, repetitions: int) -> dict[str, T
     return calls
 
 
-def time_controller_steps(recording: Recording, repetitions: int) -> dict[str, Stats]:
-    """:func:`controller_step_calls`, every mode timed in the same rounds."""
-    return measure_interleaved(controller_step_calls(recording, repetitions))
-
-
 def pinocchio_pseudo_inverse_call(recording: Recording, repetitions: int) -> TimedCall:
     """The bare reference of the issue: pinocchio hand Jacobian + numpy pinv + projector."""
     robot = recording.robot
@@ -62,12 +57,6 @@ def pinocchio_pseudo_inverse_call(recording: Recording, repetitions: int) -> Tim
         _ = identity - inverse @ jacobian
 
     return TimedCall(step, repetitions)
-
-
-def time_pinocchio_pseudo_inverse(recording: Recording, repetitions: int) -> Stats:
-    """:func:`pinocchio_pseudo_inverse_call`, timed alone."""
-    call = pinocchio_pseudo_inverse_call(recording, repetitions)
-    return measure(call.call, call.repetitions)
 
 
 def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[str, Stats]:

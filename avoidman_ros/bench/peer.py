@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from avoidman_ros.bench.fixtures import Recording
-from avoidman_ros.bench.timing import Stats, TimedCall, measure_interleaved, summarise
+from avoidman_ros.bench.timing import Stats, TimedCall, summarise
 from avoidman_ros.core import encoding
 from avoidman_ros.core.episode import (
     ControlStage,
@@ -215,11 +215,6 @@ def pink_solve_calls(recording: Recording, repetitions: int) -> dict[str, TimedC
             else:
                 calls[f"{key}[{solver}]"] = TimedCall(lambda i, controller=controller: controller.solve(), repetitions, prepare)
     return calls
-
-
-def time_pink_solve(recording: Recording, repetitions: int) -> dict[str, Stats]:
-    """:func:`pink_solve_calls`, timed in the same rounds."""
-    return measure_interleaved(pink_solve_calls(recording, repetitions))
 
 
 @dataclass
