@@ -92,19 +92,7 @@ def measure(call: Callable[[int], object], repetitions: int, warmup: int = 5) ->
     ``i`` lets the caller cycle through recorded inputs (a realistic mix of configurations rather
     than one configuration repeated).
     """
-    for i in range(warmup):
-        call(i)
-    wall, cpu = [], []
-    wall_clock, cpu_clock = time.perf_counter, time.thread_time
-    for i in range(repetitions):
-        c0 = cpu_clock()
-        w0 = wall_clock()
-        call(i)
-        w1 = wall_clock()
-        c1 = cpu_clock()
-        wall.append(w1 - w0)
-        cpu.append(c1 - c0)
-    return summarise(wall, cpu)
+    return measure_interleaved({"call": TimedCall(call, repetitions)}, rounds=1, warmup=warmup)["call"]
 
 
 class TimedCall(NamedTuple):
