@@ -66,7 +66,8 @@ def time_planner(recording: Recording, repetitions: int, seed: int = 0) -> dict[
     ``planner_candidates_us``: the IK + AMSIP part alone (all p populations in one batch);
     ``planner_generation_after_idle_us``: the period after :data:`PLANNER_IDLE_S` asleep, timed in
     the same rounds as ``planner_generation_us``. On the shared AMD VM of 2026-12-20 the second
-    was 1.6–2.8× the first: a working set of megabytes was evicted from the caches within
+    was 1.4–1.8× the first in a bench (planar_af 747 → 1 377 µs, PA10 1 718 → 2 418 µs) and
+    1.9–2.8× with 3–10 ms sleeps in a script: a working set of megabytes was evicted from the caches within
     milliseconds of not being touched, however that time was spent. A node waits for its inputs
     every step, so this is the planner's speed in the graph, and the pair says how much of a
     graph's overhead the host's caches account for."""
