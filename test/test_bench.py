@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import builtins
 
+import numpy as np
 import pytest
 
 from avoidman_ros.bench import peer
@@ -205,3 +206,69 @@ def test_measure_interleaved_times_every_subject_in_rounds_without_its_preparati
         for i in range(2 * r, 2 * r + 2):
             rounds += [("prepare b", i), ("b", i)]
     assert log == warmup + rounds
+
+
+def test_critical_path_times_the_episodes_stages_in_blocks_warm_and_after_idle(monkeypatch):
+    """The real stages run in the episode's order; a fake clock charges each stage a known time,
+    ten times more right after a sleep, so the medians, sums and ceiling are known exactly."""
+    from avoidman_ros.bench import compute
+    from avoidman_ros.core import episode
+    from avoidman_ros.core.scenario import load_scenario
+
+    clock = {"now_s": 0.0, "slept": False}
+    log, commands = [], []
+    costs_us = {"camera_window": 10.0, "planner": 200.0, "controller": 30.0, "simulator": 4.0}
+    methods = {
+        "camera_window": (episode.MeasurementStage, "compute"),
+        "planner": (episode.PlanningStage, "compute"),
+        "controller": (episode.ControlStage, "compute"),
+        "simulator": (episode.SimulationStage, "integrate"),
+    }
+    for name, (owner, method) in methods.items():
+        original = getattr(owner, method)
+
+        def charged(self, *args, _original=original, _name=name):
+            log.append(_name)
+            if _name == "simulator":
+                commands.append(np.array(args[0]))
+            result = _original(self, *args)
+            clock["now_s"] += 1e-6 * costs_us[_name] * (10.0 if clock["slept"] else 1.0)
+            clock["slept"] = False
+            return result
+
+        monkeypatch.setattr(owner, method, charged)
+    sleeps = []
+
+    def sleep(seconds):
+        sleeps.append(seconds)
+        clock["slept"] = True
+
+    steps = 50  # blocks of 20: steps 0–19 warm, 20–39 after idle, 40–49 warm
+    result = compute.time_critical_path("planar_af", "multi_preview", steps * 0.03, idle_s=0.002,
+                                        clock=lambda: clock["now_s"], sleep=sleep)
+
+    assert result["steps"] == steps and result["step_s"] == 0.03 and result["idle_s"] == 0.002
+    assert log == list(compute.CRITICAL_PATH_STAGES) * steps
+    assert sleeps == [0.002] * (4 * 20)
+    warm, cold = result["back_to_back"], result["after_idle"]
+    for name, cost in costs_us.items():
+        assert warm[name] == pytest.approx(cost) and cold[name] == pytest.approx(10.0 * cost)
+    assert warm["critical_path_us"] == pytest.approx(244.0) and cold["critical_path_us"] == pytest.approx(2440.0)
+    assert result["realtime_factor_ceiling"] == pytest.approx(0.03 / 2440e-6)
+    # The loop is the episode's: the same commands, bit for bit, as avoidman-run's loop.
+    monkeypatch.undo()
+    reference = episode.run_episode(load_scenario("planar_af", [f"simulation.duration_s={steps * 0.03}"]), "multi_preview", 0)
+    assert len(commands) == len(reference.trace.commands) == steps
+    for got, expected in zip(commands, reference.trace.commands):
+        assert got.tobytes() == expected.tobytes()
+
+
+def test_the_lockstep_check_names_the_ceiling_and_the_overhead_both_readings():
+    results = _results(pink=False)
+    results["episodes"]["graph_lockstep"]["planar_af"]["note"] = "in-process critical path after 3 ms asleep: 3000 µs, at most 10.0×"
+    checks = {check.name: check for check in evaluate(results)}
+    assert "at most 10.0×" in checks["planar_af node graph, lockstep (× real time)"].note
+    overhead = checks["planar_af graph overhead per step (µs)"]
+    # 10 000 µs against 3 × 4 × 150 = 1 800 (strict) and 3 × 4 × 300 = 3 600 (as worded).
+    assert overhead.met is False and overhead.target.endswith("= 1800")
+    assert "3 × hops × round trip = 3600: over" in overhead.note

@@ -597,3 +597,26 @@ def test_float_paths_of_preview_weights_and_speed_scaling_equal_numpy():
             assert scale == 1.0 / ratio and scaled.tobytes() == (velocity * (1.0 / ratio)).tobytes()
         else:
             assert scale == 1.0 and scaled is velocity
+
+
+def test_thin_svd_equals_numpy_svd_bitwise(pa10, planar4):
+    from avoidman_ros.core.controllers import compute_thin_svd
+
+    rng = np.random.default_rng(12)
+    matrices = [rng.normal(0.0, 1.0, (rows, columns)) for rows, columns in ((5, 7), (2, 4), (3, 3), (6, 7), (7, 5))]
+    matrices.append(np.asfortranarray(matrices[0]))  # a column-major view, as slices of pinocchio's Jacobian are
+    for robot in (pa10, planar4):
+        kinematics = TaskKinematics(robot)
+        for q in rng.uniform(robot.lower_limits_rad, robot.upper_limits_rad, (20, robot.nq)):
+            target = HandTarget(position_m=np.zeros(3), approach=np.array([0.0, 0.0, -1.0]))
+            matrices.append(kinematics.compute_task_state(q, target).jacobian)
+    singular_jacobian = matrices[0].copy()
+    singular_jacobian[4] = singular_jacobian[3]  # rank 4: a zero singular value
+    matrices.append(singular_jacobian)
+    for matrix in matrices:
+        for got, expected in zip(compute_thin_svd(matrix), np.linalg.svd(matrix, full_matrices=False)):
+            assert got.shape == expected.shape and got.tobytes() == expected.tobytes()
+    broken = matrices[0].copy()
+    broken[1, 2] = np.nan
+    with pytest.warns(RuntimeWarning), pytest.raises(np.linalg.LinAlgError, match="SVD did not converge"):
+        compute_thin_svd(broken)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -10,7 +12,8 @@ import pinocchio as pin
 from avoidman_ros.bench.fixtures import Recording
 from avoidman_ros.bench.timing import Stats, TimedCall, measure, measure_interleaved
 from avoidman_ros.core.controllers import make_controller
-from avoidman_ros.core.episode import build_controller_parameters, build_firas, build_planner, run_episode
+from avoidman_ros.core import encoding
+from avoidman_ros.core.episode import build_controller_parameters, build_firas, build_planner, build_stages, run_episode
 from avoidman_ros.core.planner import build_amsip_evaluator
 from avoidman_ros.core.scenario import load_scenario
 
@@ -23,6 +26,14 @@ AMSIP_BATCH = 256
 #: Sleep before each period of ``planner_generation_after_idle_us``, s: about what the planner node
 #: waits for its inputs in a lockstep step.
 PLANNER_IDLE_S = 0.003
+
+#: The stages a lockstep step runs one after another, by the node that runs each: the camera's
+#: measurement, the plan, the command and the RK4 step. The simulator publishes the next state
+#: before its truth sample, so that sample is off the path.
+CRITICAL_PATH_STAGES = ("camera_window", "planner", "controller", "simulator")
+
+#: Steps per block of :func:`time_critical_path`; its blocks alternate back to back and after idle.
+CRITICAL_PATH_BLOCK_STEPS = 20
 
 
 def controller_step_calls(recording: Recording, repetitions: int) -> dict[str, TimedCall]:
@@ -126,3 +137,83 @@ def run_inprocess_episode(scenario_name: str, mode: str, duration_s: float | Non
     summary["wall_per_step_us"] = 1e6 * summary["wall_time"] / max(summary["steps"], 1)
     summary["wall_including_setup_s"] = wall
     return summary
+
+
+def time_critical_path(
+    scenario_name: str,
+    mode: str,
+    duration_s: float | None,
+    idle_s: float = PLANNER_IDLE_S,
+    seed: int = 0,
+    clock: Callable[[], float] = time.perf_counter,
+    sleep: Callable[[float], object] = time.sleep,
+) -> dict:
+    """The compute on a lockstep step's critical path, in one process, warm and after idle.
+
+    Runs the episode through :func:`~avoidman_ros.core.episode.build_stages`, the stages the nodes
+    run, and times each stage of :data:`CRITICAL_PATH_STAGES`. The steps go in alternating blocks
+    of :data:`CRITICAL_PATH_BLOCK_STEPS`. In the first kind of block each stage starts right after
+    the one before it, as in ``avoidman-run``. In the second each stage starts after ``idle_s``
+    asleep, as a node starts after waiting for its input. The default of 3 ms is a whole step of a
+    graph at the ×10 target (h = 0.03 s), so no node of such a graph waits longer.
+
+    On a shared host the caches lose a process's data while it sleeps. The sum after idle is then
+    the graph's compute alone, before any message is sent: h divided by it bounds the lockstep
+    factor the host allows at that time. On 2026-12-20, in a script, planar_af's sum after 3 ms
+    asleep went from 2.8–3.0 ms to 0.9–1.0 ms within minutes, while back to back it stayed at
+    0.8–1.1 ms.
+
+    Args:
+        scenario_name: The scenario.
+        mode: Its controller mode.
+        duration_s: Simulated time (None: the whole episode).
+        idle_s: Sleep before each stage in the idle blocks, s.
+        seed: The run seed.
+        clock: Wall clock, s (a parameter for the tests).
+        sleep: Sleeps its argument in s (a parameter for the tests).
+
+    Returns:
+        ``{"idle_s", "step_s", "steps", "back_to_back": {stage: median µs, ..., "critical_path_us":
+        sum}, "after_idle": {the same}, "realtime_factor_ceiling": h / the after-idle sum}``.
+    """
+    overrides = [] if duration_s is None else [f"simulation.duration_s={duration_s}"]
+    scenario = load_scenario(scenario_name, overrides)
+    stages = build_stages(scenario, mode, seed)
+    measuring, planning, control, simulation = stages.measuring, stages.planning, stages.control, stages.simulation
+    h = scenario.simulation.step_s
+    times_us: dict[bool, dict[str, list[float]]] = {idle: {name: [] for name in CRITICAL_PATH_STAGES} for idle in (False, True)}
+    for k in range(simulation.step_count):
+        idle = (k // CRITICAL_PATH_BLOCK_STEPS) % 2 == 1
+        samples = times_us[idle]
+
+        def timed(name: str, call: Callable[[], object]):
+            if idle:
+                sleep(idle_s)
+            started = clock()
+            result = call()
+            samples[name].append(1e6 * (clock() - started))
+            return result
+
+        time_s = encoding.step_time_s(k, h)
+        q = simulation.simulator.q.copy()
+        measurement = timed("camera_window", lambda: measuring.compute(time_s, q))
+        plan = timed("planner", lambda: planning.compute(time_s, q, measurement))
+        output = timed("controller", lambda: control.compute(time_s, q, plan, measurement.seen_obstacles))
+        step = timed("simulator", lambda: simulation.integrate(output.joint_velocity))
+        simulation.measure(step)  # the truth sample, untimed: the next state is already out
+
+    def medians(samples: dict[str, list[float]]) -> dict[str, float]:
+        if not samples[CRITICAL_PATH_STAGES[0]]:
+            return {}
+        values = {name: statistics.median(samples[name]) for name in CRITICAL_PATH_STAGES}
+        return {**values, "critical_path_us": sum(values.values())}
+
+    back_to_back, after_idle = medians(times_us[False]), medians(times_us[True])
+    return {
+        "idle_s": idle_s,
+        "step_s": h,
+        "steps": simulation.step_count,
+        "back_to_back": back_to_back,
+        "after_idle": after_idle,
+        "realtime_factor_ceiling": 1e6 * h / after_idle["critical_path_us"] if after_idle else None,
+    }

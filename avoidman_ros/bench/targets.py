@@ -82,7 +82,8 @@ def evaluate(results: dict) -> list[TargetCheck]:
         checks.append(TargetCheck(
             "planar_af graph overhead per step (µs)", overhead,
             f"≤ 3 × {hops} hops × round trip/2 = {3 * floor:.0f}", overhead <= 3.0 * floor,
-            f"graph wall/step − in-process wall/step; one hop = half the measured round trip ({dds['median_us']:.0f} µs)",
+            f"graph wall/step − in-process wall/step; one hop = half the measured round trip ({dds['median_us']:.0f} µs);"
+            f" as the issue words it, 3 × hops × round trip = {6 * floor:.0f}: {'within' if overhead <= 6.0 * floor else 'over'}",
         ))
     else:
         checks.append(TargetCheck("planar_af graph overhead per step (µs)", None, "≤ 3 × hops × round trip/2", None, "not measured"))

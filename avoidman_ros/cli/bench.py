@@ -21,6 +21,9 @@ p99 over many repetitions on this machine (see README "Performance"):
   node process; each episode runs 3 times (once with ``--quick``) and the median run is reported,
   with every run's factor. Each lockstep run follows a round trip and the same episode
   in-process, back to back: the overhead is the median of those pairs' differences;
+* the lockstep step's critical path in-process (camera measurement, plan, command, RK4 step),
+  back to back and with each stage after 3 ms asleep as a node waits for its input: what the
+  host's caches leave of the graph's speed before any message is sent;
 * the share of the machine's CPU time each phase used and the share the hypervisor stole
   (``/proc/stat``): on a shared VM, what a slow figure owes to the host;
 * the realtime mode at 100 Hz (``--realtime --set simulation.step_s=0.01``): missed deadlines;
@@ -36,6 +39,7 @@ process runs with ``node_environment`` (localhost discovery) on a random domain 
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -54,7 +58,7 @@ def _settings(quick: bool) -> dict:
             "controller_repetitions": 300, "planner_repetitions": 40, "amsip_repetitions": 300,
             "batch_repetitions": 20, "reference_repetitions": 300,
             "inprocess_s": {"pa10_straight": 3.0, "planar_af": 6.0},
-            "lockstep_s": 6.0, "realtime_s": 10.0, "dds_count": 300, "episode_runs": 1,
+            "lockstep_s": 6.0, "critical_path_s": 6.0, "realtime_s": 10.0, "dds_count": 300, "episode_runs": 1,
             "peer_s": {"pa10_straight": 3.0, "planar_af": 6.0},
         }
     return {
@@ -62,7 +66,7 @@ def _settings(quick: bool) -> dict:
         "controller_repetitions": 3000, "planner_repetitions": 300, "amsip_repetitions": 3000,
         "batch_repetitions": 100, "reference_repetitions": 2000,
         "inprocess_s": {"pa10_straight": None, "planar_af": None},  # whole episodes
-        "lockstep_s": None, "realtime_s": 60.0, "dds_count": 2000, "episode_runs": 3,
+        "lockstep_s": None, "critical_path_s": 12.0, "realtime_s": 60.0, "dds_count": 2000, "episode_runs": 3,
         "peer_s": {"pa10_straight": None, "planar_af": None},
     }
 
@@ -126,16 +130,28 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
 
     lockstep_s = settings["lockstep_s"]
     overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
-    probes, inprocess_runs, graph_runs = [], [], []
+    probes, inprocess_runs, critical_paths, graph_runs = [], [], [], []
     for index in range(settings["episode_runs"]):
-        _log(f"planar_af: pair {index + 1} of {settings['episode_runs']}: DDS round trip, in-process episode, node graph (lockstep)")
+        _log(f"planar_af: pair {index + 1} of {settings['episode_runs']}: DDS round trip, in-process episode,"
+             " its critical path after idle, node graph (lockstep)")
         probes.append(graph.measure_dds_roundtrip(settings["dds_count"]))
         inprocess_runs.append(compute.run_inprocess_episode("planar_af", "multi_preview", lockstep_s))
+        critical_paths.append(compute.time_critical_path("planar_af", "multi_preview", settings["critical_path_s"]))
         graph_runs.append(graph.run_launch("planar_af", "multi_preview", overrides))
     results["dds_roundtrip_us"] = median_run(probes, key="median_us")
     lockstep = median_run(graph_runs)
+    # The pair whose ceiling is the median one (the lower middle for an even count).
+    ordered = sorted(critical_paths, key=lambda path: path["after_idle"].get("critical_path_us", math.inf))
+    critical_path = dict(ordered[(len(ordered) - 1) // 2])
+    critical_path["runs_realtime_factor_ceiling"] = [path["realtime_factor_ceiling"] for path in critical_paths]
+    results["critical_path"] = critical_path
     if "error" not in lockstep:
         lockstep["hops"] = graph.LOCKSTEP_HOPS
+        if critical_path["realtime_factor_ceiling"] is not None:
+            lockstep["note"] = (
+                f"in-process critical path after {1e3 * critical_path['idle_s']:.0f} ms asleep:"
+                f" {critical_path['after_idle']['critical_path_us']:.0f} µs, at most {critical_path['realtime_factor_ceiling']:.1f}×"
+            )
         pairs = graph.lockstep_pairs(probes, inprocess_runs, graph_runs)
         if pairs:
             lockstep["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")["overhead_per_step_us"]
@@ -212,6 +228,7 @@ def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:
 
 def report(results: dict) -> list[str]:
     """The printed report: machine, figures (median / p99 µs), episodes, targets."""
+    from avoidman_ros.bench.compute import CRITICAL_PATH_STAGES
     from avoidman_ros.bench.targets import TargetCheck, format_checks, format_value
 
     machine = results["machine"]
@@ -280,6 +297,17 @@ def report(results: dict) -> list[str]:
         lines.append(
             f"lockstep step (µs, medians): nodes' own compute {parts}; sum {lockstep['node_compute_sum_us']:.0f},"
             f" rest (transport, executors, waiting) {lockstep['residual_per_step_us']:.0f}"
+        )
+    critical_path = results.get("critical_path")
+    if critical_path and critical_path.get("after_idle"):
+        def path_line(times: dict) -> str:
+            return " + ".join(f"{times[name]:.0f}" for name in CRITICAL_PATH_STAGES) + f" = {times['critical_path_us']:.0f}"
+        ceilings = critical_path.get("runs_realtime_factor_ceiling") or []
+        lines.append(
+            f"lockstep critical path in-process (µs, medians: {', '.join(CRITICAL_PATH_STAGES)}): back to back "
+            f"{path_line(critical_path['back_to_back'])}; each after {1e3 * critical_path['idle_s']:.0f} ms asleep "
+            f"{path_line(critical_path['after_idle'])}, so at most {format_value(critical_path['realtime_factor_ceiling'])}×"
+            + (" (runs: " + " / ".join(format_value(c) for c in ceilings) + " ×)" if len(ceilings) > 1 else "")
         )
     cpu = lockstep.get("node_cpu_per_step_us")
     if cpu and lockstep.get("wall_per_step_us"):

@@ -85,6 +85,37 @@ WEIGHT_SUM_TOLERANCE = 1e-9
 
 _LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
+try:
+    # The LAPACK gufunc behind np.linalg.svd(full_matrices=False) (numpy's private module).
+    from numpy.linalg._umath_linalg import svd_s as _numpy_thin_svd
+except (ImportError, AttributeError):  # another numpy layout: its public wrapper
+    _numpy_thin_svd = None
+
+
+def compute_thin_svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.linalg.svd(matrix, full_matrices=False)`` of a float64 (m, n) matrix, bit for bit.
+
+    Calls numpy's LAPACK gufunc directly. For the 5 × 7 PA10 Jacobian, numpy's Python wrapper
+    (array checks, type dispatch, an ``errstate`` context) took 6 of 16 µs back to back. After
+    3 ms asleep, as a controller node waits for its inputs, the wrapper took about 100 of
+    250–280 µs (the wrapper's code is evicted from the caches as well).
+
+    Args:
+        matrix: Shape (m, n), float64.
+
+    Returns:
+        ``(U (m, k), σ (k,) descending, Vᵀ (k, n))``, k = min(m, n).
+
+    Raises:
+        numpy.linalg.LinAlgError: The SVD did not converge (NaN or Inf in ``matrix``).
+    """
+    if _numpy_thin_svd is None:
+        return np.linalg.svd(matrix, full_matrices=False)
+    left, singular, right_t = _numpy_thin_svd(matrix, signature="d->ddd")
+    if not singular[0] == singular[0]:  # LAPACK's failure: NaN everywhere, as numpy checks
+        raise np.linalg.LinAlgError("SVD did not converge")
+    return left, singular, right_t
+
 
 # ------------------------------------------------------------------------------------------------
 # Data types (docs/DESIGN.md, "Control system (issue 3)")
@@ -429,7 +460,7 @@ class DampedLeastSquares:
         Returns:
             ``(J⁺_DLS task_command, N l, λ²)``.
         """
-        left, singular, right_t = np.linalg.svd(jacobian, full_matrices=False)
+        left, singular, right_t = compute_thin_svd(jacobian)
         values = singular.tolist()  # m <= 6 numbers: plain floats are cheaper than numpy here
         cut = self.rank_tolerance * values[0]
         rank = sum(1 for value in values if value > cut) if values[0] > 0.0 else 0

@@ -152,7 +152,7 @@ class ConfigurationPredictor:
 
 @kernel
 def _predict(q, history, a, order, m):
-    """:math:`\hat q_i` for ``a`` = τ_i/δ (shape (p,)), ``order`` 1 or 2, differences over m rows.
+    r""":math:`\hat q_i` for ``a`` = τ_i/δ (shape (p,)), ``order`` 1 or 2, differences over m rows.
 
     The polynomial of :meth:`ConfigurationPredictor.compute_coefficients`, written with the
     backward differences δ q̇ = q(t) − q(t−δ) and δ² q̈ = q(t) − 2q(t−δ) + q(t−2δ): fewer
