@@ -45,7 +45,8 @@ def test_targets_are_checked_against_their_numbers():
     assert checks["PA10 planner generation p=3 × 64 (µs, median)"].met is False
     assert checks["planar_af in-process episode (× real time)"].met is False
     overhead = checks["planar_af graph overhead per step (µs)"]
-    assert overhead.met is False and "1800" in overhead.target  # 3 × 4 hops × 300/2
+    assert overhead.met is False and overhead.target.endswith("= 3600")  # 3 × 4 hops × 300
+    assert "≤ 1800, over" in overhead.note  # the strict reading: 3 × 4 hops × 300/2
     realtime = next(c for c in checks.values() if c.name.startswith("planar_af realtime 100 Hz"))
     assert realtime.value == 0.5 and realtime.met is True
 
@@ -269,6 +270,27 @@ def test_the_lockstep_check_names_the_ceiling_and_the_overhead_both_readings():
     checks = {check.name: check for check in evaluate(results)}
     assert "at most 10.0×" in checks["planar_af node graph, lockstep (× real time)"].note
     overhead = checks["planar_af graph overhead per step (µs)"]
-    # 10 000 µs against 3 × 4 × 150 = 1 800 (strict) and 3 × 4 × 300 = 3 600 (as worded).
-    assert overhead.met is False and overhead.target.endswith("= 1800")
-    assert "3 × hops × round trip = 3600: over" in overhead.note
+    # 10 000 µs against 3 × 4 × 300 = 3 600 (as worded) and 3 × 4 × 150 = 1 800 (strict).
+    assert overhead.met is False and overhead.target.endswith("= 3600")
+    assert "strict reading, one hop = half a round trip: ≤ 1800, over" in overhead.note
+    results["episodes"]["graph_lockstep"]["planar_af"]["overhead_per_step_us"] = 2500.0
+    overhead = {check.name: check for check in evaluate(results)}["planar_af graph overhead per step (µs)"]
+    assert overhead.met is True and "≤ 1800, over" in overhead.note
+
+
+def test_peer_comparisons_say_whose_is_larger_and_are_counted_apart_from_the_targets():
+    results = _results(pink=True)
+    ours = {"collided": False, "min_clearance": 0.02, "amsip_mean": -1.0, "tracking_rms": 1e-5}
+    pink_run = {"collided": False, "min_clearance": 0.01, "amsip_mean": 0.5, "tracking_rms": 1e-2}
+    results["peer"] = {"episodes": {"pa10_straight": {"multi_preview": ours, "pink": pink_run}}}
+    checks = evaluate(results)
+    compared = {c.name: c for c in checks if c.comparison}
+    assert compared["pa10_straight multi_preview min clearance vs pink's (m)"].met is True
+    assert compared["pa10_straight multi_preview mean AMSIP vs pink's"].met is False
+    lines = format_checks(checks)
+    assert any(line.endswith("ours larger") for line in lines) and any(line.endswith("pink larger") for line in lines)
+    targets = [c for c in checks if not c.comparison]
+    met = sum(1 for c in targets if c.met)
+    missed = sum(1 for c in targets if c.met is False)
+    assert lines[-1] == (f"{met} met, {missed} missed, {len(targets) - met - missed} not measured;"
+                         " beside pink: ours larger in 1, pink's in 1 of 2 comparisons")

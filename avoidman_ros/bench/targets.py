@@ -2,6 +2,10 @@
 
 Every figure is printed next to its target with ``met`` / ``MISSED`` (or ``n/a`` when it could
 not be measured in this run, e.g. pink not installed). Medians are compared; p99 is reported.
+
+The clearance and AMSIP of our episodes against pink's are *comparisons*, not targets: the issue
+expects ours to be larger and asks to report where pink wins. Their lines say whose is larger
+(``ours`` / ``pink``) and the last line counts them apart from the targets.
 """
 
 from __future__ import annotations
@@ -17,8 +21,9 @@ class TargetCheck:
         name: Figure and condition.
         value: Measured value (None: not measured).
         target: Human-readable target.
-        met: True / False, None when not measured.
+        met: True / False, None when not measured (a comparison: True when ours is ahead).
         note: How it was measured or why not.
+        comparison: A side-by-side comparison with the peer rather than a target.
     """
 
     name: str
@@ -26,9 +31,11 @@ class TargetCheck:
     target: str
     met: bool | None
     note: str = ""
+    comparison: bool = False
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "value": self.value, "target": self.target, "met": self.met, "note": self.note}
+        return {"name": self.name, "value": self.value, "target": self.target, "met": self.met, "note": self.note,
+                "comparison": self.comparison}
 
 
 def _median(results: dict, *keys: str) -> float | None:
@@ -77,16 +84,18 @@ def evaluate(results: dict) -> list[TargetCheck]:
     dds = results.get("dds_roundtrip_us", {})
     overhead = lockstep.get("overhead_per_step_us")
     if overhead is not None and "median_us" in dds:
+        # The issue's words: "within 3× the measured dds_roundtrip_us × hops". The strict reading
+        # (a hop is one way, half a round trip) halves the bound; it is printed beside it.
         hops = lockstep.get("hops", 4)
-        floor = 0.5 * dds["median_us"] * hops
+        bound = 3.0 * dds["median_us"] * hops
         checks.append(TargetCheck(
             "planar_af graph overhead per step (µs)", overhead,
-            f"≤ 3 × {hops} hops × round trip/2 = {3 * floor:.0f}", overhead <= 3.0 * floor,
-            f"graph wall/step − in-process wall/step; one hop = half the measured round trip ({dds['median_us']:.0f} µs);"
-            f" as the issue words it, 3 × hops × round trip = {6 * floor:.0f}: {'within' if overhead <= 6.0 * floor else 'over'}",
+            f"≤ 3 × {hops} hops × round trip = {bound:.0f}", overhead <= bound,
+            f"graph wall/step − in-process wall/step, round trip {dds['median_us']:.0f} µs; strict reading,"
+            f" one hop = half a round trip: ≤ {0.5 * bound:.0f}, {'within' if overhead <= 0.5 * bound else 'over'}",
         ))
     else:
-        checks.append(TargetCheck("planar_af graph overhead per step (µs)", None, "≤ 3 × hops × round trip/2", None, "not measured"))
+        checks.append(TargetCheck("planar_af graph overhead per step (µs)", None, "≤ 3 × hops × round trip", None, "not measured"))
     realtime = episodes.get("graph_realtime", {}).get("planar_af", {})
     if "missed_deadlines" in realtime:
         fraction = 100.0 * realtime["missed_deadlines"] / max(realtime["steps"], 1)
@@ -108,12 +117,13 @@ def evaluate(results: dict) -> list[TargetCheck]:
                 continue
             clearance_ours, clearance_pink = ours["min_clearance"], pink["min_clearance"]
             checks.append(TargetCheck(
-                f"{scenario} {mode} min clearance > pink's (m)", clearance_ours, f"> {clearance_pink:.4f}",
+                f"{scenario} {mode} min clearance vs pink's (m)", clearance_ours, f"pink {clearance_pink:.4f}",
                 None if clearance_ours is None or clearance_pink is None else clearance_ours > clearance_pink,
+                comparison=True,
             ))
             checks.append(TargetCheck(
-                f"{scenario} {mode} mean AMSIP > pink's", ours["amsip_mean"], f"> {pink['amsip_mean']:.4g}",
-                ours["amsip_mean"] > pink["amsip_mean"],
+                f"{scenario} {mode} mean AMSIP vs pink's", ours["amsip_mean"], f"pink {pink['amsip_mean']:.4g}",
+                ours["amsip_mean"] > pink["amsip_mean"], comparison=True,
             ))
     return checks
 
@@ -132,12 +142,22 @@ def format_checks(checks: list[TargetCheck]) -> list[str]:
     width = max(len(c.name) for c in checks)
     lines = [f"{'target':<{width}}  {'measured':>10}  {'target':<38} result"]
     for check in checks:
-        result = "n/a" if check.met is None else ("met" if check.met else "MISSED")
+        if check.comparison:
+            result = "n/a" if check.met is None else ("ours larger" if check.met else "pink larger")
+        else:
+            result = "n/a" if check.met is None else ("met" if check.met else "MISSED")
         line = f"{check.name:<{width}}  {format_value(check.value):>10}  {check.target:<38} {result}"
         if check.note:
             line += f"  ({check.note})"
         lines.append(line)
-    met = sum(1 for c in checks if c.met)
-    missed = sum(1 for c in checks if c.met is False)
-    lines.append(f"{met} met, {missed} missed, {len(checks) - met - missed} not measured")
+    targets = [c for c in checks if not c.comparison]
+    met = sum(1 for c in targets if c.met)
+    missed = sum(1 for c in targets if c.met is False)
+    summary = f"{met} met, {missed} missed, {len(targets) - met - missed} not measured"
+    comparisons = [c for c in checks if c.comparison]
+    if comparisons:
+        ours = sum(1 for c in comparisons if c.met)
+        pink = sum(1 for c in comparisons if c.met is False)
+        summary += f"; beside pink: ours larger in {ours}, pink's in {pink} of {len(comparisons)} comparisons"
+    lines.append(summary)
     return lines

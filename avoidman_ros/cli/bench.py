@@ -31,7 +31,8 @@ p99 over many repetitions on this machine (see README "Performance"):
   is installed: ``pip install -e .[peer]``) pink's solve_ik; ``--peer pink`` adds whole episodes of
   pink's differential IK next to our multi-preview and predictive runs.
 
-Every figure is printed next to its target and whether it is met. ``--quick`` (< 2 min) uses fewer
+Every figure is printed next to its target and whether it is met; the clearance and AMSIP of our
+episodes against pink's are printed as comparisons (whose is larger), counted apart. ``--quick`` (< 2 min) uses fewer
 repetitions and shortened episodes; the figures are then indicative. DDS stays on loopback: every
 process runs with ``node_environment`` (localhost discovery) on a random domain id.
 """
