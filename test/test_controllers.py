@@ -620,3 +620,28 @@ def test_thin_svd_equals_numpy_svd_bitwise(pa10, planar4):
     broken[1, 2] = np.nan
     with pytest.warns(RuntimeWarning), pytest.raises(np.linalg.LinAlgError, match="SVD did not converge"):
         compute_thin_svd(broken)
+
+
+@pytest.mark.parametrize("robot_name", ["planar4", "pa10"])
+def test_a_non_finite_angle_gives_nan_not_inf_in_the_task_jacobian(robot_name, planar4, pa10):
+    """LAPACK never returns on an Inf, so the controller relies on the Jacobian holding none."""
+    robot = planar4 if robot_name == "planar4" else pa10
+    kinematics = TaskKinematics(robot)
+    target = HandTarget(position_m=np.zeros(3), approach=np.array([0.0, 0.0, -1.0]))
+    controller = LocalController(robot)
+    refused = 0
+    for bad in (np.inf, -np.inf, np.nan, 1e308):
+        for joint in range(robot.nq):
+            q = np.zeros(robot.nq)
+            q[joint] = bad
+            jacobian = kinematics.compute_task_state(q, target).jacobian
+            assert not np.isinf(jacobian).any()
+            if np.isnan(jacobian).any():
+                controller_input = ControllerInput(
+                    time_s=0.0, q=q, q_history=np.zeros((0, robot.nq)), target=target,
+                    task_velocity=np.zeros(robot.task_dimension), plan=None, seen_obstacles=(),
+                )
+                with pytest.warns(RuntimeWarning), pytest.raises(np.linalg.LinAlgError):
+                    controller.compute_command(controller_input)
+                refused += 1
+    assert refused >= 3 * (robot.nq - 1)  # every non-finite angle of a joint that moves the hand

@@ -106,8 +106,13 @@ def compute_thin_svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     Returns:
         ``(U (m, k), σ (k,) descending, Vᵀ (k, n))``, k = min(m, n).
 
+    ``matrix`` must hold no Inf: LAPACK's gesdd does not return on one (``np.linalg.svd`` hangs
+    as well). The controller's matrix is a pinocchio Jacobian, which holds none: a non-finite
+    joint angle gives NaN there (tested). A check here would cost more than the wrapper it
+    replaces once the caches are cold (40–60 µs after 3 ms asleep).
+
     Raises:
-        numpy.linalg.LinAlgError: The SVD did not converge (NaN or Inf in ``matrix``).
+        numpy.linalg.LinAlgError: The SVD did not converge (a NaN in ``matrix``).
     """
     if _numpy_thin_svd is None:
         return np.linalg.svd(matrix, full_matrices=False)
