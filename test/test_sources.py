@@ -8,6 +8,7 @@ error in a later Python; one such docstring went unnoticed for a session.
 from __future__ import annotations
 
 import warnings
+
 import pytest
 
 from launcher_run import REPO_ROOT
