@@ -108,8 +108,9 @@ def compute_thin_svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
 
     ``matrix`` must hold no Inf: LAPACK's gesdd does not return on one (``np.linalg.svd`` hangs
     as well). The controller's matrix is a pinocchio Jacobian, which holds none: a non-finite
-    joint angle gives NaN there (tested). A check here would cost more than the wrapper it
-    replaces once the caches are cold (40–60 µs after 3 ms asleep).
+    joint angle gives NaN there (tested). A check here (``np.isfinite(matrix).all()``) would
+    give back about a third of what the direct call saves once the caches are cold: after 3 ms
+    asleep, in five rounds, the check took 0–46 µs (median 23) and the wrapper 3–119 µs (median 61).
 
     Raises:
         numpy.linalg.LinAlgError: The SVD did not converge (a NaN in ``matrix``).
