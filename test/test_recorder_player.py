@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 from statistics import median
 from types import SimpleNamespace
@@ -531,3 +532,33 @@ def test_playback_clock_scales_pauses_and_stops():
     clock.stop()
     waiter.join(timeout=2.0)
     assert result == [False]
+
+
+TEARDOWN_SCRIPT = """
+import sys, time
+from avoidman_ros.nodes.recorder import bounded_teardown
+with bounded_teardown(int(sys.argv[1]), timeout_s=float(sys.argv[2])):
+    time.sleep(float(sys.argv[3]))
+time.sleep(2 * float(sys.argv[2]))  # past the deadline: the timer must have been cancelled
+print("exited normally")
+"""
+
+
+@pytest.mark.parametrize("hangs", [True, False])
+def test_a_teardown_that_hangs_after_the_bag_is_closed_ends_the_process(hangs):
+    """A stand-in for a teardown that never returns: the process exits with the given status soon
+    after the deadline; a teardown that returns in time lets the process go on."""
+    deadline_s = 0.5
+    started = time.monotonic()
+    result = subprocess.run(
+        [sys.executable, "-c", TEARDOWN_SCRIPT, "3", str(deadline_s), "60" if hangs else "0.05"],
+        capture_output=True, text=True, timeout=60, env=node_environment(0, os.environ),
+    )
+    elapsed_s = time.monotonic() - started
+    if hangs:
+        assert result.returncode == 3 and result.stdout == ""
+        assert "teardown took over 0.5 s after the bag was closed; exiting with status 3" in result.stderr
+        assert elapsed_s < 30.0  # the 60 s sleep was cut short
+    else:
+        assert result.returncode == 0, result.stderr
+        assert result.stdout == "exited normally\n"

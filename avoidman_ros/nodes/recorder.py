@@ -31,9 +31,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from avoidman_ros.ros_environment import ensure_ament_prefix_path
@@ -66,6 +69,10 @@ from avoidman_ros.nodes import ShutdownRequest  # noqa: E402
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+
+#: Longest the middleware's teardown may take once the bag is closed, s (it normally takes well
+#: under a second).
+TEARDOWN_TIMEOUT_S = 5.0
 
 #: How often the graph is checked for the requested topics' publishers.
 DISCOVERY_PERIOD_S = 0.05
@@ -427,6 +434,38 @@ def drain(executor: SingleThreadedExecutor, node: RecorderNode) -> None:
             return
 
 
+@contextmanager
+def bounded_teardown(status: int, timeout_s: float = TEARDOWN_TIMEOUT_S) -> Iterator[None]:
+    """Exit the process with ``status`` if the block has not finished within ``timeout_s``.
+
+    For the teardown after the bag is closed: deleting the node and the rclpy context deletes
+    the DDS entities and joins Fast DDS's threads. Twice in fresh-clone CI runs (fourth and ninth
+    sessions, once after SIGTERM and once after SIGINT) a recorder logged its bag closed and then
+    did not exit within 15 s; neither was reproduced. Once the bag is complete, nothing is lost by
+    leaving the rest to the operating system, and a recorder that never exits holds up whoever
+    stops it (the launcher stops it last and waits).
+
+    Args:
+        status: Exit status if the time runs out.
+        timeout_s: Time the block may take, s.
+    """
+
+    def expire() -> None:
+        sys.stderr.write(f"recorder: the middleware's teardown took over {timeout_s} s after the bag was closed;"
+                         f" exiting with status {status}\n")
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(status)
+
+    timer = threading.Timer(timeout_s, expire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
 def main(args: list[str] | None = None) -> int:
     """Console entry point: ``recorder --ros-args -p bag_path:=... -p topics:=[...]``."""
     # rclpy's handlers would raise KeyboardInterrupt mid-callback; ours only request the stop.
@@ -460,8 +499,11 @@ def main(args: list[str] | None = None) -> int:
         if executor is not None:
             executor.shutdown()
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.finish()  # the bag is complete from here on
+        with bounded_teardown(status if sys.exc_info()[0] is None else EXIT_FAILED):
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return status
 
 
