@@ -535,30 +535,40 @@ def test_playback_clock_scales_pauses_and_stops():
 
 
 TEARDOWN_SCRIPT = """
-import sys, time
-from avoidman_ros.nodes.recorder import bounded_teardown
-with bounded_teardown(int(sys.argv[1]), timeout_s=float(sys.argv[2])):
-    time.sleep(float(sys.argv[3]))
-time.sleep(2 * float(sys.argv[2]))  # past the deadline: the timer must have been cancelled
+import ctypes, sys, time
+from avoidman_ros.nodes.recorder import TEARDOWN_BACKSTOP_S, bounded_teardown
+deadline_s = float(sys.argv[2])
+with bounded_teardown(int(sys.argv[1]), timeout_s=deadline_s):
+    if sys.argv[3] == "sleeps":
+        time.sleep(60)  # stuck, but the GIL is free
+    elif sys.argv[3] == "holds_the_gil":
+        ctypes.PyDLL(None).sleep(60)  # stuck in C with the GIL held: the timer thread cannot run
+    else:
+        time.sleep(0.05)
+time.sleep(deadline_s + TEARDOWN_BACKSTOP_S + 0.5)  # past both deadlines: both must be cancelled
 print("exited normally")
 """
 
 
-@pytest.mark.parametrize("hangs", [True, False])
-def test_a_teardown_that_hangs_after_the_bag_is_closed_ends_the_process(hangs):
-    """A stand-in for a teardown that never returns: the process exits with the given status soon
-    after the deadline; a teardown that returns in time lets the process go on."""
-    deadline_s = 0.5
+@pytest.mark.parametrize("teardown", ["sleeps", "holds_the_gil", "returns"])
+def test_a_teardown_that_hangs_after_the_bag_is_closed_ends_the_process(teardown):
+    """Stand-ins for a teardown that never returns: the process exits soon after the deadline,
+    with the given status, or with 1 and every thread's stack when the teardown holds the GIL; a
+    teardown that returns in time lets the process go on."""
     started = time.monotonic()
     result = subprocess.run(
-        [sys.executable, "-c", TEARDOWN_SCRIPT, "3", str(deadline_s), "60" if hangs else "0.05"],
+        [sys.executable, "-c", TEARDOWN_SCRIPT, "3", "0.5", teardown],
         capture_output=True, text=True, timeout=60, env=node_environment(0, os.environ),
     )
     elapsed_s = time.monotonic() - started
-    if hangs:
+    if teardown == "sleeps":
         assert result.returncode == 3 and result.stdout == ""
         assert "teardown took over 0.5 s after the bag was closed; exiting with status 3" in result.stderr
         assert elapsed_s < 30.0  # the 60 s sleep was cut short
+    elif teardown == "holds_the_gil":
+        assert result.returncode == 1 and result.stdout == ""
+        assert "Timeout (0:00:03.500000)!" in result.stderr and "line 9" in result.stderr  # where it hung
+        assert elapsed_s < 30.0
     else:
         assert result.returncode == 0, result.stderr
         assert result.stdout == "exited normally\n"

@@ -29,6 +29,7 @@ finalised with what was recorded), 2 for invalid parameters.
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import math
 import os
@@ -73,6 +74,11 @@ EXIT_USAGE = 2
 #: Longest the middleware's teardown may take once the bag is closed, s (it normally takes well
 #: under a second).
 TEARDOWN_TIMEOUT_S = 5.0
+
+#: Extra time, s, after which faulthandler's watchdog (a C thread) prints every thread's stack and
+#: exits with status 1, for a teardown stuck in C code that holds the GIL (the timer, a Python
+#: thread, could not run then).
+TEARDOWN_BACKSTOP_S = 3.0
 
 #: How often the graph is checked for the requested topics' publishers.
 DISCOVERY_PERIOD_S = 0.05
@@ -445,6 +451,10 @@ def bounded_teardown(status: int, timeout_s: float = TEARDOWN_TIMEOUT_S) -> Iter
     leaving the rest to the operating system, and a recorder that never exits holds up whoever
     stops it (the launcher stops it last and waits).
 
+    If the block holds the GIL meanwhile (stuck in C code that does not release it), the timer
+    cannot run. :data:`TEARDOWN_BACKSTOP_S` later faulthandler's watchdog then prints where every
+    thread is and exits with status 1.
+
     Args:
         status: Exit status if the time runs out.
         timeout_s: Time the block may take, s.
@@ -460,10 +470,12 @@ def bounded_teardown(status: int, timeout_s: float = TEARDOWN_TIMEOUT_S) -> Iter
     timer = threading.Timer(timeout_s, expire)
     timer.daemon = True
     timer.start()
+    faulthandler.dump_traceback_later(timeout_s + TEARDOWN_BACKSTOP_S, exit=True)
     try:
         yield
     finally:
         timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
 
 
 def main(args: list[str] | None = None) -> int:
