@@ -1,6 +1,6 @@
 # Node parameters (ros__parameters), as `ros2 run avoidman_ros <node> --ros-args --params-file config/nodes.yaml`
 # would load them. avoidman-launch writes an equivalent file per run (with the bag path and the
-# subscriber counts each node waits for); this one starts a planar_af three-preview episode by hand.
+# subscriber and publisher counts each node waits for); this one starts a planar_af three-preview episode by hand.
 camera_window:
   ros__parameters:
     scenario: planar_af

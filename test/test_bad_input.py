@@ -203,7 +203,7 @@ CASES: tuple[Case, ...] = (
     Case("node-unknown-mode", "node", ("-p", "scenario:=planar_af", "-p", "mode:=warp"), (f"camera_window: error: parameter 'mode': unknown mode 'warp'; expected one of {MODES}",)),
     Case("node-seed-out-of-range", "node", ("-p", "scenario:=planar_af", "-p", "seed:=-1"), ("camera_window: error: parameter 'seed': expected a value in [0, 2147483647], got -1",)),
     Case("node-unknown-parameter", "node", ("-p", "scenario:=planar_af", "-p", "sede:=3"),
-         ("camera_window: error: parameter 'sede': unknown parameter; expected one of diagnostics_period_s, expected_subscribers, mode, overrides, scenario, seed,",)),
+         ("camera_window: error: parameter 'sede': unknown parameter; expected one of diagnostics_period_s, expected_publishers, expected_subscribers, mode, overrides, scenario, seed,",)),
     Case("node-bad-override", "node", ("-p", "scenario:=planar_af", "-p", "overrides:=[controller.kv=-1.0]"), (PLANAR_AF, "controller.kv: expected a number >= 0, got -1")),
     Case("node-params-file-malformed", "node", ("--params-file", "{d}/params_malformed.yaml"),
          ("camera_window: error: --params-file {d}/params_malformed.yaml: line 4, column 1: expected plain YAML data",)),

@@ -1,5 +1,7 @@
 """The example parameter file parses with rcl's own parser and names real node parameters."""
 
+import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -167,3 +169,62 @@ def test_ctrl_c_during_a_compilation_surfaces_once_the_kernel_is_compiled():
     # Compiled to the end, then interrupted: the KeyboardInterrupt left the kernel's first call.
     assert completed.stdout.splitlines() == ["0 [1] [True]"], completed.stdout + completed.stderr[-3000:]
     assert completed.stderr == "", completed.stderr[-3000:]
+
+
+#: Watches /avoidman/ready; once the node without expected publishers has announced, waits, then
+#: starts a /joint_states publisher and waits for the node that expects one.
+READY_WATCHER = """
+import json, sys, time
+from avoidman_ros.ros_environment import ensure_ament_prefix_path; ensure_ament_prefix_path()
+import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node("ready_watcher")
+arrivals = {}
+latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+node.create_subscription(String, "/avoidman/ready", lambda m: arrivals.setdefault(m.data, time.monotonic()), latched)
+
+def spin_until(done, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while not done() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+spin_until(lambda: "camera_control" in arrivals, 120.0)
+control = arrivals.get("camera_control")
+spin_until(lambda: False, 3.0)  # the waiting node is as far along by now
+before = "camera_window" in arrivals
+publisher = node.create_publisher(JointState, "/joint_states", 10)
+published = time.monotonic()
+spin_until(lambda: "camera_window" in arrivals, 30.0)
+after = arrivals.get("camera_window")
+print(json.dumps({"control": control is not None, "before_publisher": before,
+                  "after_publisher_s": None if after is None else after - published}), flush=True)
+"""
+
+
+def test_a_node_announces_ready_only_once_its_inputs_publishers_are_matched(tmp_path):
+    """``expected_publishers``: the camera waits until its /joint_states reader has matched a writer
+    (a best-effort reader drops what an unmatched writer sends); the same node without it, started
+    at the same time, announces at once."""
+    environment = node_environment(202)
+    base = [sys.executable, "-m", "avoidman_ros.nodes.camera_window", "--ros-args", "-p", "scenario:=planar_af", "-p", "mode:=local"]
+    with PrivateNetwork() as network:
+        logs = {name: open(tmp_path / f"{name}.log", "w") for name in ("waiting", "control")}
+        nodes = [
+            network.popen(base + ["-p", "expected_publishers:=[\"/joint_states:1\"]"], env=environment, stdout=logs["waiting"], stderr=logs["waiting"]),
+            network.popen(base + ["-r", "__node:=camera_control"], env=environment, stdout=logs["control"], stderr=logs["control"]),
+        ]
+        try:
+            watcher = network.run([sys.executable, "-c", READY_WATCHER], capture_output=True, text=True, timeout=200, env=environment)
+        finally:
+            for process in nodes:
+                process.send_signal(signal.SIGINT)
+            for process in nodes:
+                process.wait(timeout=30)
+    assert watcher.returncode == 0, watcher.stderr
+    result = json.loads(watcher.stdout)
+    assert result["control"] is True and result["before_publisher"] is False
+    assert result["after_publisher_s"] is not None and result["after_publisher_s"] < 30.0

@@ -32,9 +32,10 @@ p99 over many repetitions on this machine (see README "Performance"):
   pink's differential IK next to our multi-preview and predictive runs.
 
 Every figure is printed next to its target and whether it is met; the clearance and AMSIP of our
-episodes against pink's are printed as comparisons (whose is larger), counted apart. ``--quick`` (< 2 min) uses fewer
-repetitions and shortened episodes; the figures are then indicative. DDS stays on loopback: every
-process runs with ``node_environment`` (localhost discovery) on a random domain id.
+episodes against pink's are printed as comparisons (whose is larger), counted apart. ``--quick``
+(< 2 min) uses fewer repetitions and shortened episodes; the figures are then indicative. DDS
+stays on loopback: every process runs with ``node_environment`` (localhost discovery) on a random
+domain id.
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
         graph_runs.append(graph.run_launch("planar_af", "multi_preview", overrides))
     results["dds_roundtrip_us"] = median_run(probes, key="median_us")
     lockstep = median_run(graph_runs)
-    # The pair whose ceiling is the median one (the lower middle for an even count).
+    # The run with the median after-idle path (the lower middle for an even count), as median_run
+    # picks episodes; its key is nested, so it is picked here.
     ordered = sorted(critical_paths, key=lambda path: path["after_idle"].get("critical_path_us", math.inf))
     critical_path = dict(ordered[(len(ordered) - 1) // 2])
     critical_path["runs_realtime_factor_ceiling"] = [path["realtime_factor_ceiling"] for path in critical_paths]

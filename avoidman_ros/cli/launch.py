@@ -104,6 +104,10 @@ def node_parameters(
     # one of them on every topic), so nothing published after the start is lost.
     sim_time_nodes = 4  # camera_window, planner, controller, recorder subscribe /clock
     camera_obstacle_readers = 2 + (1 if mode == "potential" else 0)
+    # The inputs whose writers each node's readers must have matched before it announces ready
+    # (graph.Readiness: a best-effort reader drops what an unmatched writer sends).
+    controller_inputs = ["/joint_states:1", "/planner/imaginary_manipulators:1", "/camera/targets:1"]
+    controller_inputs += ["/camera/obstacles:1"] if mode == "potential" else []
     # On the wall clock the arm keeps moving on the last command while a node waits, so the
     # fault timeouts are short (lockstep keeps the nodes' defaults: there the arm stands still
     # while waiting). Each wait is shorter than the next node's (docs/reliability/faults.md).
@@ -131,6 +135,7 @@ def node_parameters(
             "ros__parameters": {
                 **shared,
                 "expected_subscribers": ["/camera/targets:2", f"/camera/obstacles:{camera_obstacle_readers}", "/camera/window:1", "/diagnostics:1"],
+                "expected_publishers": ["/joint_states:1"],
             }
         },
         "planner": {
@@ -143,6 +148,7 @@ def node_parameters(
                     "/planner/markers:1",
                     "/diagnostics:1",
                 ],
+                "expected_publishers": ["/joint_states:1", "/camera/targets:1", "/camera/obstacles:1"],
                 **realtime_timeouts.get("planner", {}),
             }
         },
@@ -150,6 +156,7 @@ def node_parameters(
             "ros__parameters": {
                 **shared,
                 "expected_subscribers": ["/joint_command:2", "/controller/predictions:1", "/diagnostics:1"],
+                "expected_publishers": controller_inputs,
                 **realtime_timeouts.get("controller", {}),
             }
         },
@@ -169,6 +176,7 @@ def node_parameters(
                     "/avoidman/summary:1",
                     "/diagnostics:1",
                 ],
+                "expected_publishers": ["/joint_command:1"],
                 **realtime_timeouts.get("simulator", {}),
             }
         },

@@ -55,6 +55,7 @@ class CameraWindowNode(Node):
                 graph.CAMERA_WINDOW: self.window_publisher,
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
+            (graph.JOINT_STATES,),
         )
         self.validator = validation.MessageValidator(self.get_logger())
         self.diagnostics = graph.DiagnosticsWindow(self, self.diagnostics_publisher, "camera_window", scenario)

@@ -95,6 +95,7 @@ class ControllerNode(Node):
                 graph.CONTROLLER_PREDICTIONS: self.predictions_publisher,
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
+            (graph.JOINT_STATES, graph.PLANNER_IMAGINARY, graph.CAMERA_TARGETS) + ((graph.CAMERA_OBSTACLES,) if self.uses_obstacles else ()),
         )
         # The camera's targets are waited for too (as a heartbeat): with the planner lost, the
         # camera would otherwise fall ever further behind a controller that answers at once.

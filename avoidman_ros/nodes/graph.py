@@ -18,7 +18,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -405,42 +405,65 @@ class ScenarioParameters:
 
 
 class Readiness:
-    """Announces on ``/avoidman/ready`` once this node's publishers reach their expected subscribers.
+    """Announces on ``/avoidman/ready`` once this node's publishers reach their expected subscribers
+    and its subscriptions their expected publishers.
 
     The launcher passes ``expected_subscribers`` ("topic:count" strings) so that no node starts
-    answering before the recorder and its consumers have matched: nothing published is lost.
+    answering before the recorder and its consumers have matched: nothing published is lost. It
+    passes ``expected_publishers`` for the node's inputs, because DDS matches each side on its own:
+    a writer can see a reader before that reader knows the writer, and a best-effort reader drops
+    what an unknown writer sends. In one fresh-clone CI run the simulator saw every reader of its
+    state, the controller had announced ready, and yet the controller's readers took 1.5 s more
+    to match. The first state, its three re-sends and the camera's targets never reached it,
+    and the simulator halted for want of a command.
     """
 
-    def __init__(self, node: Node, publishers: dict[str, Any]) -> None:
+    def __init__(self, node: Node, publishers: dict[str, Any], subscribed_topics: Sequence[str] = ()) -> None:
         node.declare_parameter(
             "expected_subscribers",
             [""],
             descriptor("topic:count pairs this node waits for before announcing ready", ParameterType.PARAMETER_STRING_ARRAY),
         )
+        node.declare_parameter(
+            "expected_publishers",
+            [""],
+            descriptor("topic:count pairs of this node's inputs whose publishers it waits for before announcing ready",
+                       ParameterType.PARAMETER_STRING_ARRAY),
+        )
         self._node = node
         self._publishers = publishers
-        self._expected: dict[str, int] = {}
-        for item in node.get_parameter("expected_subscribers").value:
-            if not item:
-                continue
-            topic, _, count = item.rpartition(":")
-            if topic not in publishers or not count.isdigit():
-                raise NodeConfigurationError(
-                    f"parameter 'expected_subscribers': '{item}' is not <topic>:<count> for a topic this node publishes"
-                    f" ({', '.join(sorted(publishers))})"
-                )
-            self._expected[topic] = int(count)
+        self._expected = self._read_counts("expected_subscribers", publishers, "publishes")
+        self._expected_publishers = self._read_counts("expected_publishers", subscribed_topics, "subscribes")
         self._publisher = node.create_publisher(String, READY, LATCHED_QOS)
         self.announced: bool = False
         # Steady clock: with use_sim_time the ROS clock stands still until the simulator starts,
         # and the simulator starts only after this announcement.
         self._timer = node.create_timer(0.02, self._check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def _read_counts(self, name: str, topics: Iterable[str], verb: str) -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for item in self._node.get_parameter(name).value:
+            if not item:
+                continue
+            topic, _, count = item.rpartition(":")
+            if topic not in topics or not count.isdigit():
+                raise NodeConfigurationError(
+                    f"parameter '{name}': '{item}' is not <topic>:<count> for a topic this node {verb}"
+                    f" ({', '.join(sorted(topics))})"
+                )
+            counts[topic] = int(count)
+        return counts
+
     def _check(self) -> None:
         if self.announced:
             return
         for topic, count in self._expected.items():
             if self._publishers[topic].get_subscription_count() < count:
+                return
+        # Looked up at each check: a node may subscribe after it builds its Readiness.
+        subscriptions = list(self._node.subscriptions)
+        for topic, count in self._expected_publishers.items():
+            if sum(s.get_publisher_count() for s in subscriptions if s.topic_name == topic) < count:
                 return
         self._publisher.publish(String(data=self._node.get_name()))
         self.announced = True

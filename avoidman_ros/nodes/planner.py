@@ -76,6 +76,7 @@ class PlannerNode(Node):
                 graph.PLANNER_MARKERS: self.markers_publisher,
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
+            (graph.JOINT_STATES, graph.CAMERA_TARGETS, graph.CAMERA_OBSTACLES),
         )
         self.validator = validation.MessageValidator(self.get_logger())
         self._obstacles = graph.ObstacleInput(self.validator, self._stamp_problem, self._accept_obstacles)

@@ -129,6 +129,7 @@ class SimulatorNode(Node):
                 graph.SUMMARY: self.summary_publisher,
                 graph.DIAGNOSTICS: self.diagnostics_publisher,
             },
+            (graph.JOINT_COMMAND,),
         )
         cdr.subscribe(self, JointState, graph.JOINT_COMMAND, self.on_command, graph.COMMAND_QOS)
         self.create_subscription(String, graph.READY, self.on_ready, graph.LATCHED_QOS)
