@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -182,24 +183,23 @@ def time_critical_path(
     measuring, planning, control, simulation = stages.measuring, stages.planning, stages.control, stages.simulation
     h = scenario.simulation.step_s
     times_us: dict[bool, dict[str, list[float]]] = {idle: {name: [] for name in CRITICAL_PATH_STAGES} for idle in (False, True)}
+
+    def timed(idle: bool, name: str, call: Callable[..., Any], *arguments: Any) -> Any:
+        if idle:
+            sleep(idle_s)
+        started = clock()
+        result = call(*arguments)
+        times_us[idle][name].append(1e6 * (clock() - started))
+        return result
+
     for k in range(simulation.step_count):
         idle = (k // CRITICAL_PATH_BLOCK_STEPS) % 2 == 1
-        samples = times_us[idle]
-
-        def timed(name: str, call: Callable[[], object]):
-            if idle:
-                sleep(idle_s)
-            started = clock()
-            result = call()
-            samples[name].append(1e6 * (clock() - started))
-            return result
-
         time_s = encoding.step_time_s(k, h)
         q = simulation.simulator.q.copy()
-        measurement = timed("camera_window", lambda: measuring.compute(time_s, q))
-        plan = timed("planner", lambda: planning.compute(time_s, q, measurement))
-        output = timed("controller", lambda: control.compute(time_s, q, plan, measurement.seen_obstacles))
-        step = timed("simulator", lambda: simulation.integrate(output.joint_velocity))
+        measurement = timed(idle, "camera_window", measuring.compute, time_s, q)
+        plan = timed(idle, "planner", planning.compute, time_s, q, measurement)
+        output = timed(idle, "controller", control.compute, time_s, q, plan, measurement.seen_obstacles)
+        step = timed(idle, "simulator", simulation.integrate, output.joint_velocity)
         simulation.measure(step)  # the truth sample, untimed: the next state is already out
 
     def medians(samples: dict[str, list[float]]) -> dict[str, float]:
