@@ -100,17 +100,17 @@ def compute_thin_svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     3 ms asleep, as a controller node waits for its inputs, the wrapper took about 100 of
     250–280 µs (the wrapper's code is evicted from the caches as well).
 
-    Args:
-        matrix: Shape (m, n), float64.
-
-    Returns:
-        ``(U (m, k), σ (k,) descending, Vᵀ (k, n))``, k = min(m, n).
-
     ``matrix`` must hold no Inf: LAPACK's gesdd does not return on one (``np.linalg.svd`` hangs
     as well). The controller's matrix is a pinocchio Jacobian, which holds none: a non-finite
     joint angle gives NaN there (tested). A check here (``np.isfinite(matrix).all()``) would
     give back about a third of what the direct call saves once the caches are cold: after 3 ms
     asleep, in five rounds, the check took 0–46 µs (median 23) and the wrapper 3–119 µs (median 61).
+
+    Args:
+        matrix: Shape (m, n), float64.
+
+    Returns:
+        ``(U (m, k), σ (k,) descending, Vᵀ (k, n))``, k = min(m, n).
 
     Raises:
         numpy.linalg.LinAlgError: The SVD did not converge (a NaN in ``matrix``).
