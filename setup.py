@@ -18,6 +18,7 @@ CONSOLE_SCRIPTS = [
     "avoidman-launch = avoidman_ros.cli.launch:main",
     "avoidman-bench = avoidman_ros.cli.bench:main",
     "avoidman-analyze = avoidman_ros.cli.analyze:main",
+    "avoidman-experiments = avoidman_ros.cli.experiments:main",
     # Nodes, found by `ros2 run avoidman_ros <name>` in lib/avoidman_ros (setup.cfg).
     "simulator = avoidman_ros.nodes.simulator:main",
     "camera_window = avoidman_ros.nodes.camera_window:main",
@@ -37,6 +38,7 @@ setup(
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         ("share/" + PACKAGE_NAME + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE_NAME + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + PACKAGE_NAME + "/config/experiments", glob("config/experiments/*.yaml")),
         ("share/" + PACKAGE_NAME + "/urdf", glob("avoidman_ros/urdf/*.urdf")),
     ],
     install_requires=["setuptools"],

@@ -49,15 +49,24 @@ def test_amsip_negative_on_contact_for_any_gain(planar4):
 
 
 def test_deeper_penetration_scores_lower(planar4_long):
-    # Stretched arm on the x axis; a box whose top face is pushed further into link 2.
+    # Stretched arm on the x axis; a box whose top face is pushed further into link 2. While only
+    # the capsule enters, the depth is r + gap; once the bare segment enters, it is r plus the
+    # length of the segment inside the object (0.4 m, the box's width, for both deeper boxes).
     q = np.zeros((1, 4))
     scores = []
     for depth in (0.01, 0.05, 0.10):
         top = -planar4_long.link_radius_m + depth
         box = Box(np.array([1.5, top - 0.5, 0.0]), np.array([0.2, 0.5, 0.5]))
         scores.append(evaluator_for(planar4_long, (box,), gain=0.0).compute_batch(q).amsip[0])
-    assert scores[0] > scores[1] > scores[2]
-    assert scores[0] == pytest.approx(-(1.0 + 0.01), abs=1e-9)
+    radius = planar4_long.link_radius_m
+    np.testing.assert_allclose(scores, [-(1.0 + 0.01), -(1.0 + radius + 0.4), -(1.0 + radius + 0.4)], atol=1e-12)
+    # More of the link inside scores lower: a box over link 2 whose x extent grows along it (link 1
+    # ends on its face: a zero-length part inside, depth r).
+    scores = []
+    for width in (0.1, 0.3, 0.6):
+        box = Box(np.array([1.0 + 0.5 * width, 0.0, 0.0]), np.array([0.5 * width, 0.5, 0.5]))
+        scores.append(evaluator_for(planar4_long, (box,), gain=0.0).compute_batch(q).amsip[0])
+    np.testing.assert_allclose(scores, [-(1.0 + 2 * radius + width) for width in (0.1, 0.3, 0.6)], atol=1e-12)
 
 
 def test_joint_limit_barrier_lowers_amsip_near_limits(pa10):
@@ -114,3 +123,40 @@ def test_compute_amsip_equals_the_full_batch_bitwise(pa10, planar4_long):
         assert 0 < np.count_nonzero(full.contact) < len(configurations)  # contacts and free rows both tested
         assert np.count_nonzero(full.potential) > 0
         np.testing.assert_array_equal(evaluator.compute_amsip(configurations), full.amsip)
+
+
+def test_split_object_leaves_amsip_unchanged_and_compiled_equals_reference(planar4_long):
+    # planar_af's working object: the left block as 2 touching boxes, the pocket ceiling as 5.
+    # Random configurations, many of them penetrating (contact cap with per-object depth).
+    from avoidman_ros.core.planner import build_amsip_evaluator
+
+    left, ceiling, right = (
+        Box(np.array([0.125, 2.10, 0.0]), np.array([0.725, 0.70, 0.5])),
+        Box(np.array([1.225, 2.475, 0.0]), np.array([0.375, 0.325, 0.5])),
+        Box(np.array([2.30, 2.10, 0.0]), np.array([0.70, 0.70, 0.5])),
+    )
+    pieces = [Box(np.array([0.125, y, 0.0]), np.array([0.725, 0.35, 0.5])) for y in (1.75, 2.45)]
+    pieces += [Box(np.array([0.925 + 0.15 * i, 2.475, 0.0]), np.array([0.075, 0.325, 0.5])) for i in range(5)]
+    firas = FirasPotential(1e-2, 0.30)
+    original = build_amsip_evaluator(planar4_long, (left, ceiling, right), firas)
+    divided = build_amsip_evaluator(planar4_long, tuple(pieces) + (right,), firas)
+    # The three blocks touch (x = 0.85 and x = 1.60): one object either way.
+    assert original.obstacle_potential.object_count == 1 and divided.obstacle_potential.object_count == 1
+    q = random_configurations(planar4_long, 300, seed=4)
+    a, b = original.compute_batch(q), divided.compute_batch(q)
+    assert 30 < int(a.contact.sum()) < 270
+    np.testing.assert_array_equal(a.contact, b.contact)
+    np.testing.assert_allclose(b.amsip, a.amsip, atol=1e-12, rtol=1e-12)
+    np.testing.assert_allclose(b.potential, a.potential, atol=1e-12, rtol=1e-12)
+    # min_clearance_m stays per primitive (the collision report): inside, a piece's penetration is
+    # shallower than the whole block's, so only its sign (contact) is the same.
+    outside = a.min_clearance_m > 0.0
+    np.testing.assert_allclose(b.min_clearance_m[outside], a.min_clearance_m[outside], atol=1e-12)
+    # The compiled evaluation equals its numpy reference bit for bit, and so does the GA's path.
+    for evaluator, batch in ((original, a), (divided, b)):
+        reference = evaluator.compute_batch_reference(q)
+        for name in ("amsip", "potential", "min_clearance_m", "contact"):
+            np.testing.assert_array_equal(getattr(batch, name), getattr(reference, name))
+        np.testing.assert_array_equal(evaluator.compute_amsip(q), batch.amsip)
+        rows = np.arange(len(q)) % 3 != 0
+        np.testing.assert_array_equal(evaluator.compute_amsip_where(q, rows), np.where(rows, batch.amsip, -np.inf))

@@ -17,6 +17,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray, UVCoordinate
 
+from avoidman_ros.core.robot import HandTarget
 from avoidman_ros.core.scenario import load_scenario
 from avoidman_ros.nodes import cdr, messages, validation
 
@@ -100,8 +101,8 @@ def test_target_paths_decode_exactly_as_rclpy():
         assert messages.time_nanoseconds(pose.header.stamp) == messages.time_nanoseconds(expected.header.stamp)
         p, o = expected.pose.position, expected.pose.orientation
         assert tuple(pose.pose.position) == (p.x, p.y, p.z) and tuple(pose.pose.orientation) == (o.x, o.y, o.z, o.w)
-    current, future = messages.parse_target_path(view, 5.0, 3)
-    expected_current, expected_future = messages.parse_target_path(reference, 5.0, 3)
+    current, future, _ = messages.parse_target_path(view, 5.0, 3)
+    expected_current, expected_future, _ = messages.parse_target_path(reference, 5.0, 3)
     for got, expected in zip([current, *future], [expected_current, *expected_future], strict=True):
         assert got.position_m.tobytes() == expected.position_m.tobytes() and got.approach.tobytes() == expected.approach.tobytes()
     assert validation.check_target_path(view) is None
@@ -502,3 +503,20 @@ def test_marker_templates_refuse_another_point_count():
     template = cdr.MarkerArrayTemplate(serialize_message(messages.imaginary_arm_markers(0, 3, [(1, points)])))
     with pytest.raises(ValueError):
         template.set_points(1, points[:-1])
+
+
+def test_target_path_carries_the_path_samples_between_the_previews():
+    """M = 2 samples per preview: the future targets are every second sample, a reader with
+    M = 1 sees only them, and a sample outside the window (absent) is None."""
+    targets = [HandTarget(np.array([0.1 * k, 0.2, 0.0]), np.array([0.0, 0.0, 1.0])) for k in range(7)]
+    stamp = 1_000_000_000
+    path_ns = [stamp + 2_500_000_000 * j for j in range(1, 7)]  # t̂ = 5 s, M = 2
+    samples = [targets[1], targets[2], None, targets[4], targets[5], targets[6]]
+    message = deserialize_message(messages.serialized_target_path(stamp, targets[0], path_ns, samples), Path)
+    current, future, path = messages.parse_target_path(message, 5.0, 3, 2)
+    np.testing.assert_array_equal(current.position_m, targets[0].position_m)
+    assert [None if t is None else t.position_m[0] for t in path] == pytest.approx([0.1, 0.2, None, 0.4, 0.5, 0.6])
+    assert [t.position_m[0] for t in future] == pytest.approx([0.2, 0.4, 0.6])
+    _, coarse_future, coarse_path = messages.parse_target_path(message, 5.0, 3)
+    assert [t.position_m[0] for t in coarse_future] == pytest.approx([0.2, 0.4, 0.6])
+    assert [t.position_m[0] for t in coarse_path] == pytest.approx([0.2, 0.4, 0.6])

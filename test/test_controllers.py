@@ -14,7 +14,6 @@ from avoidman_ros.core.controllers import (
     MultiPreviewController,
     PathPlanningController,
     PotentialController,
-    PredictiveController,
     TaskKinematics,
     compute_preview_weights,
     default_redundancy_joints,
@@ -23,6 +22,7 @@ from avoidman_ros.core.controllers import (
 )
 from avoidman_ros.core.geometry import Sphere
 from avoidman_ros.core.ik import Pa10ArmAngleIK, Pa10Target, PlanarRedundancy
+from avoidman_ros.core.predictive import PredictiveController
 from avoidman_ros.core.predictor import ConfigurationPredictor, compute_loop_spectral_radius
 from avoidman_ros.core.robot import HandTarget
 from avoidman_ros.core.robots import load_robot
@@ -402,7 +402,9 @@ def test_compute_preview_weights():
 @pytest.mark.parametrize("order, steps", [(1, 1), (2, 1), (2, 20)])
 def test_predictive_outputs_the_predictors_predictions(order, steps, planar4):
     setup = Setup(planar4)
-    parameters = ControllerParameters(prediction_difference_steps=steps, redundancy_gain=(0.4, 0.6, 0.5, 0.5))
+    # The seeds' reading: q̂ from backward differences of the history.
+    parameters = ControllerParameters(prediction_difference_steps=steps, redundancy_gain=(0.4, 0.6, 0.5, 0.5),
+                                      prediction_form="explicit")
     controller = make_controller(f"predictive{order}", planar4, parameters)
     rng = np.random.default_rng(2)
     history = setup.q0 + rng.normal(scale=0.01, size=(HISTORY_LENGTH, 4))
@@ -431,13 +433,14 @@ def test_seed_second_order_prediction_loop_is_unstable(planar4):
     seeds = ConfigurationPredictor(2, STEP_S, 1)
     assert compute_loop_spectral_radius(seeds, horizons, weights, 0.02) > 1.0
     assert compute_loop_spectral_radius(ConfigurationPredictor(2, STEP_S, 20), horizons, weights, 0.5) < 1.0
-    # First order, δ = h: stable iff K_v (Σ k τ + h/2) < 1 (Jury), i.e. K_v < 0.635 here.
+    # First order, δ = h: stable iff μ K_v (Σ k τ + h/2) < 1 (Jury), i.e. K_v < 0.635 here at μ = 1.
     first = ConfigurationPredictor(1, STEP_S, 1)
     limit = 1.0 / (weights @ horizons + STEP_S / 2)
     assert compute_loop_spectral_radius(first, horizons, weights, 0.99 * limit) < 1.0
     assert compute_loop_spectral_radius(first, horizons, weights, 1.01 * limit) > 1.0
     # In closed loop the seeds' second order saturates the joint speeds and loses the hand.
-    record = run_closed_loop(planar4, "predictive2", ControllerParameters(prediction_difference_steps=1))
+    record = run_closed_loop(planar4, "predictive2",
+                             ControllerParameters(prediction_difference_steps=1, prediction_form="explicit"))
     assert sum(output.speed_scaled for output in record.outputs) > 30
     assert record.position_errors.max() > 0.02
 

@@ -24,7 +24,6 @@ from avoidman_ros.core.planner import (
     PathPlanner,
     PlannedPath,
     compute_reachable_sequence,
-    compute_transition_clearances,
     make_redundancy_parametrization,
 )
 from avoidman_ros.core.potential import FirasPotential, ObstaclePotential
@@ -85,10 +84,25 @@ def planar_branch(q):
     return 0 if q[-1] >= 0.0 else 1
 
 
-def straight_transition_clear(evaluator, start, end, samples=8):
-    """The straight joint-space motion start → end has no contact at its interior samples k/(M+1)."""
-    fractions = np.arange(1, samples + 1)[:, None] / (samples + 1.0)
-    return bool(np.all(evaluator.compute_batch(start + fractions * (end - start)).min_clearance_m > 0.0))
+def hand_path_transition_clear(robot, evaluator, start, end, start_xy, end_xy, samples, max_step_rad=math.inf):
+    """The motion start → end with the hand on the chord start_xy → end_xy, joints 1, 2 linear and
+    joints 3, 4 by IK on start's branch, one sample at a time: feasible and contact-free at the
+    interior samples k/(M+1), and no joint moving more than ``max_step_rad`` between samples."""
+    ik = planar_parametrization(robot)
+    previous = start
+    for k in range(1, samples + 2):
+        fraction = k / (samples + 1.0)
+        hand = np.asarray(start_xy) + fraction * (np.asarray(end_xy) - np.asarray(start_xy))
+        parameters = start[:2] + fraction * (end[:2] - start[:2])
+        if k == samples + 1:
+            return bool(np.max(np.abs(end - previous)) <= max_step_rad)
+        q, feasible, _ = ik.compute_configuration(hand, parameters, planar_branch(start), start + fraction * (end - start))
+        if not feasible or not evaluator.compute_batch(q[None]).min_clearance_m[0] > 0.0:
+            return False
+        if np.max(np.abs(q - previous)) > max_step_rad:
+            return False
+        previous = q
+    return True
 
 
 def assert_within_limits(robot, q):
@@ -768,27 +782,32 @@ def test_dp_hashed_transitions_with_checks_and_branches_match_dense(seed):
     assert rejected > 0  # every first edge fails one of the two walls: the checks mattered
 
 
-DETOUR_OBSTACLE = Sphere(np.array([0.65, 0.0, 0.0]), 0.05)
-
-
 def test_transition_through_an_obstacle_is_rejected_and_a_detour_chosen(planar_robot):
-    """a and b are collision-free, but swinging the stretched arm from a to b sweeps links 2–3
-    through the sphere; folding the arm on the way (c) clears it. The DP must go a → c → b."""
-    a = np.array([-0.6, 0.0, 0.0, 0.0])
-    b = np.array([0.6, 0.0, 0.0, 0.0])
-    c = np.array([2.3, -3.0, -0.7, 0.0])
-    evaluator = independent_evaluator(planar_robot, (DETOUR_OBSTACLE,))
-    fractions = np.linspace(0.0, 1.0, 201)[:, None]
+    """a and b put the hand at the same point and are collision-free, but moving joints 1, 2
+    straight from a to b with the hand held there sweeps link 2 through a small sphere; the
+    detour through c clears it. The DP with the planner's transition check must go a → c → b."""
+    ik = planar_parametrization(planar_robot)
+    target = np.array([0.303, 0.115])
+    a = ik.compute_configuration(target, [1.398, 0.187], 1)[0]
+    b = ik.compute_configuration(target, [0.819, -0.433], 1, a)[0]
+    c = ik.compute_configuration(target, [-1.0, 0.4], 1, a)[0]
+    middle = ik.compute_configuration(target, [0.5 * (1.398 + 0.819), 0.5 * (0.187 - 0.433)], 1, 0.5 * (a + b))[0]
+    angles = np.cumsum(middle)
+    elbow = 0.25 * np.array([math.cos(angles[0]), math.sin(angles[0])])
+    on_link_2 = elbow + 0.06 * np.array([math.cos(angles[1]), math.sin(angles[1])])
+    detour_obstacle = Sphere(np.array([*on_link_2, 0.0]), 0.01)
+    evaluator = independent_evaluator(planar_robot, (detour_obstacle,))
+    assert np.all(evaluator.compute_batch(np.array([a, b, c])).min_clearance_m > 0.05)  # all three free
+    samples = 9  # t̂ = 10 s every 1 s: 10 intervals, at most 1 rad each (1 rad/s)
+    assert not hand_path_transition_clear(planar_robot, evaluator, a, b, target, target, samples)  # the direct move hits
+    assert hand_path_transition_clear(planar_robot, evaluator, a, c, target, target, samples, 1.0)  # the detour is free
+    assert hand_path_transition_clear(planar_robot, evaluator, c, b, target, target, samples, 1.0)
 
-    def dense_clearance(start, end):
-        return evaluator.compute_batch(start + fractions * (end - start)).min_clearance_m
-
-    assert np.all(evaluator.compute_batch(np.array([a, b, c])).min_clearance_m > 0.1)  # all three free
-    assert dense_clearance(a, b).min() < 0.0  # the direct swing collides (links 2-3 at q1 = 0)
-    assert dense_clearance(a, c).min() > 0.05 and dense_clearance(c, b).min() > 0.05  # the detour is free
-
-    planner = make_planar_planner(planar_robot)  # default transition check, 8 samples
-    check = planner.make_transition_check(planner.compute_evaluator((DETOUR_OBSTACLE,)))
+    planner = make_planar_planner(planar_robot, preview_time_s=10.0)
+    positions = np.tile([*target, 0.0], (2, samples, 1))
+    approaches = np.tile([0.0, 0.0, 1.0], (2, samples, 1))
+    path = lambda levels: (positions[levels], approaches[levels])  # noqa: E731
+    check = planner.make_transition_check(planner.compute_evaluator((detour_obstacle,)), path, np.full(2, 10.0))
     levels = [np.array([b, c]), np.array([b])]
     scores = [np.array([10.0, 1.0]), np.array([10.0])]
     steps = np.full(4, 5.0)  # the speed test passes every edge
@@ -796,36 +815,49 @@ def test_transition_through_an_obstacle_is_rejected_and_a_detour_chosen(planar_r
     sequence = compute_reachable_sequence(a, levels, scores, steps, transition_check=check)
     assert sequence.indices == (1, 0) and sequence.total_score == 11.0  # a → c → b
     assert sequence.rejected_transitions >= 1
-    # The planner's sampled clearance agrees with the independent one at the same samples.
-    samples = np.arange(1, 9)[:, None] / 9.0
-    for start, end in ((a, b), (a, c), (c, b)):
-        expected = evaluator.compute_batch(start + samples * (end - start)).min_clearance_m.min()
-        got = compute_transition_clearances(planar_robot, planner.compute_evaluator((DETOUR_OBSTACLE,)), start, end, 8)
-        assert got[0] == pytest.approx(expected, abs=1e-12)
-    # No samples or no obstacles: no clearance limit, and no check at all with transition_samples = 0.
-    assert compute_transition_clearances(planar_robot, evaluator, a, b, 0)[0] == np.inf
-    assert compute_transition_clearances(planar_robot, independent_evaluator(planar_robot, ()), a, b, 8)[0] == np.inf
-    assert make_planar_planner(planar_robot, transition_samples=0).make_transition_check(evaluator) is None
-    # A clearance margin: the detour passes at 0.05 m, not at 0.2 m (then nothing reaches level 1).
-    strict = make_planar_planner(planar_robot, transition_clearance_m=0.2)
-    strict_check = strict.make_transition_check(strict.compute_evaluator((DETOUR_OBSTACLE,)))
+    # No check at all when disabled.
+    assert make_planar_planner(planar_robot, check_transitions=False).make_transition_check(evaluator, path, [5.0]) is None
+    # A clearance margin larger than the detour's: nothing reaches level 1 through c either.
+    strict = make_planar_planner(planar_robot, preview_time_s=10.0, transition_clearance_m=1.0)
+    strict_check = strict.make_transition_check(strict.compute_evaluator((detour_obstacle,)), path, np.full(2, 10.0))
     assert compute_reachable_sequence(a, levels, scores, steps, transition_check=strict_check).depth < 2
+
+
+def test_a_peak_that_leads_only_into_a_collision_later_is_not_chosen():
+    """000 Fig. 2: at t_1* two peaks, H (S = 10) and L (S = 5). Only H2 follows H and only L2
+    follows L (joint steps of 1 allowed); at t_3* only H3 (S < 0: a collision) follows H2 and only
+    L3 follows L2. Three previews must go L → L2 → L3; a single preview takes H."""
+    root = np.zeros(1)
+    level_1 = np.array([[1.0], [-1.0]])  # H, L
+    level_2 = np.array([[2.0], [-2.0]])  # H2, L2
+    level_3 = np.array([[3.0], [-3.0]])  # H3, L3
+    scores = [np.array([10.0, 5.0]), np.array([1.0, 1.0]), np.array([-1.0, 1.0])]
+    steps = np.ones(1)
+    three = compute_reachable_sequence(root, [level_1, level_2, level_3], scores, steps)
+    assert three.indices == (1, 1, 1) and three.depth == 3 and three.total_score == 7.0
+    single = compute_reachable_sequence(root, [level_1], scores[:1], steps)
+    assert single.indices == (0,) and single.total_score == 10.0
+    # With H3 collision-free the best total goes through H again.
+    repaired = compute_reachable_sequence(root, [level_1, level_2, level_3], [scores[0], scores[1], np.array([0.5, 1.0])], steps)
+    assert repaired.indices == (0, 0, 0)
 
 
 def test_path_planner_transitions_are_checked_and_collision_free(planar_robot, fig5_on_target):
     """The offline DP checks its edges by default (lazily: at least the chosen path's), every
-    straight motion between consecutive samples of the path is collision-free, and turning the
-    check off can only raise the total (it only removes edges)."""
+    motion between consecutive samples of the path with the hand on the trajectory is
+    collision-free, and turning the check off can only raise the total (it only removes edges)."""
     planner = PathPlanner(planar_robot, firas=FIRAS, sample_interval_s=0.5, grid_counts=36)
-    assert planner.transition_samples == 8 and planner.allow_branch_changes
+    assert planner.transition_samples == 4 and planner.branch_policy == "fixed"
     times = planner.compute_sample_times(0.0, 2.0)
     targets = [HandTarget.planar(0.6, 0.3)] * times.size
     path = planner.compute_path(times, targets, (OBSTACLE,), fig5_on_target)
     evaluator = independent_evaluator(planar_robot, (OBSTACLE,))
     for k in range(1, times.size):
-        assert straight_transition_clear(evaluator, path.configurations[k - 1], path.configurations[k])
+        start, end = path.configurations[k - 1], path.configurations[k]
+        assert planar_branch(end) == planar_branch(fig5_on_target)  # the fixed policy
+        assert hand_path_transition_clear(planar_robot, evaluator, start, end, [0.6, 0.3], [0.6, 0.3], 4)
     assert planner.last_sequence.checked_transitions >= times.size - 1
-    off = PathPlanner(planar_robot, firas=FIRAS, sample_interval_s=0.5, grid_counts=36, transition_samples=0)
+    off = PathPlanner(planar_robot, firas=FIRAS, sample_interval_s=0.5, grid_counts=36, check_transitions=False)
     off_path = off.compute_path(times, targets, (OBSTACLE,), fig5_on_target)
     assert off.last_sequence.checked_transitions == 0
     assert off_path.total_amsip >= path.total_amsip - 1e-12  # the check can only remove edges
@@ -886,11 +918,11 @@ def test_planar_planner_outputs_reach_targets_and_match_amsip(planar_robot, fig5
             np.testing.assert_allclose(hand, targets[i].position_m, atol=1e-9)
             assert_within_limits(planar_robot, output.configurations[i])
             # Reachable: every joint within v_max * t_hat of the previous element, on the arm's
-            # IK branch, and the straight joint-space motion from it is collision-free.
+            # IK branch, and the motion from it with the hand on the path is collision-free
+            # (no path samples given: the chord, every 0.5 s, so none inside t̂ = 0.5 s).
             step = 0.5 * planar_robot.velocity_limits_rad_s
             assert np.all(np.abs(output.configurations[i] - previous) <= step + 1e-12)
             assert planar_branch(output.configurations[i]) == planar_branch(q)
-            assert straight_transition_clear(evaluator, previous, output.configurations[i])
             previous = output.configurations[i]
         for i, peaks in enumerate(output.peaks):
             assert 1 <= len(peaks) <= 5
@@ -955,16 +987,14 @@ def test_planner_sequence_respects_tight_speed_limits(fig5_on_target):
 def test_planner_peaks_mode_beats_every_reachable_peak_sequence(planar_robot, fig5_on_target, transition_check):
     """With the DP nodes = peaks (+ current), its total is ≥ any reachable sequence of peaks.
 
-    Without the transition check (``transition_samples=0``, ``allow_branch_changes=True``)
-    reachable is the speed test and S ≥ 0 alone, the planner's behaviour before the transition
-    check. With the defaults, reachable also means on the arm's IK branch and a collision-free
-    straight joint-space motion between consecutive elements (8 interior samples), re-checked
-    here independently. In this setup the peak sequences of the speed test then run through the
-    obstacle next to the Fig. 5 arm (seed 3: all of them, which is why the old, speed-only
-    expectation fails with the check); the planner must still return a valid sequence (through
-    the current-arm individuals) whose transitions pass.
+    Without the transition check (``check_transitions=False``, ``branch_policy="free"``)
+    reachable is the speed test and S ≥ 0 alone. With the defaults, reachable also means on the
+    arm's IK branch and a feasible, collision-free motion with the hand on the chord between
+    consecutive targets (t̂ = 2.5 s sampled every 0.5 s: 4 interior samples), re-checked here
+    independently; the planner must return a valid sequence whose transitions pass, at least as
+    good as every such sequence of peaks.
     """
-    options = {} if transition_check else dict(transition_samples=0, allow_branch_changes=True)
+    options = {} if transition_check else dict(check_transitions=False, branch_policy="free")
     planner = make_planar_planner(
         planar_robot, preview_time_s=2.5, sequence_nodes="peaks", seed=3, max_transition_checks=None, **options
     )
@@ -978,15 +1008,18 @@ def test_planner_peaks_mode_beats_every_reachable_peak_sequence(planar_robot, fi
         assert not planner.last_sequence.budget_exhausted
         assert output.valid.all()
         best_total = -np.inf
+        hands = [[0.6, 0.3]] + [target.position_m[:2] for target in targets]
         for choice in itertools.product(*output.peaks):
             previous, total, ok, fast = q, 0.0, True, True
-            for peak in choice:
+            for i, peak in enumerate(choice):
                 if peak.amsip < 0 or np.any(np.abs(peak.configuration - previous) > step):
                     ok = fast = False
                     break
                 if transition_check and (
                     planar_branch(peak.configuration) != planar_branch(q)
-                    or not straight_transition_clear(evaluator, previous, peak.configuration)
+                    or not hand_path_transition_clear(
+                        planar_robot, evaluator, previous, peak.configuration, hands[i], hands[i + 1], 4
+                    )
                 ):
                     ok = False
                 total += peak.amsip
@@ -998,10 +1031,10 @@ def test_planner_peaks_mode_beats_every_reachable_peak_sequence(planar_robot, fi
             checked += 1
             assert output.amsip.sum() >= best_total - 1e-12
         previous = q
-        for configuration in output.configurations:
+        for i, configuration in enumerate(output.configurations):
             if transition_check:
                 assert planar_branch(configuration) == planar_branch(q)
-                assert straight_transition_clear(evaluator, previous, configuration)
+                assert hand_path_transition_clear(planar_robot, evaluator, previous, configuration, hands[i], hands[i + 1], 4)
             previous = configuration
     assert speed_only > 0
     if not transition_check:

@@ -114,3 +114,215 @@ def test_joint_limit_barrier_closed_form_and_gradient():
         numeric = (barrier.compute_value(q + dq) - barrier.compute_value(q - dq)) / (2 * step)
         assert gradient[0, j] == pytest.approx(numeric[0], rel=1e-5)
     assert barrier.compute_value(np.zeros((1, 2)))[0] == 0.0
+
+
+# -- potential per object, and the last link short of its tip allowance --------------------------
+
+
+def _inside_interval_by_bisection(primitive, start, end, iterations=80):
+    """Fractions (t_in, t_out) of the segment inside a convex primitive, or None: bisection on the
+    numpy point signed distance from the segment's deepest point (independent of the kernels)."""
+    deepest = primitive.compute_segment_distance(start, end)
+    if float(deepest.signed_distance_m) > 0.0:
+        return None
+    t_star = float(deepest.segment_fraction)
+
+    def inside(t):
+        return float(primitive.compute_signed_distance(start + t * (end - start))) <= 0.0
+
+    bounds = []
+    for outer in (0.0, 1.0):
+        if inside(outer):
+            bounds.append(outer)
+            continue
+        low, high = t_star, outer  # inside at low, outside at high
+        for _ in range(iterations):
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if inside(middle) else (low, middle)
+        bounds.append(low)
+    return bounds[0], bounds[1]
+
+
+def reference_object_clearances(primitives, labels, start, end, radius_m):
+    """ρ of one capsule segment to each object: min over primitives outside, −r − (length of the
+    segment inside the union) where it enters (the documented rule), from the numpy reference."""
+    length = float(np.linalg.norm(end - start))
+    result = []
+    for label in range(int(max(labels)) + 1 if len(labels) else 0):
+        members = [k for k in range(len(primitives)) if labels[k] == label]
+        distances = [float(primitives[k].compute_segment_distance(start, end).signed_distance_m) for k in members]
+        intervals = [_inside_interval_by_bisection(primitives[k], start, end) for k in members]
+        intervals = sorted(interval for interval in intervals if interval is not None)
+        if not intervals:
+            result.append(min(distances) - radius_m)
+            continue
+        total, (low, high) = 0.0, intervals[0]
+        for first, last in intervals[1:]:
+            if first <= high:
+                high = max(high, last)
+            else:
+                total, low, high = total + high - low, first, last
+        result.append(-radius_m - length * (total + high - low))
+    return np.array(result)
+
+
+def _block():
+    """The left block of planar_af, rotated a little so that no face is axis-aligned."""
+    from avoidman_ros.core.geometry import rpy_to_rotation
+
+    return np.array([0.125, 2.10, 0.0]), np.array([0.725, 0.70, 0.5]), rpy_to_rotation([0.0, 0.0, 0.2])
+
+
+def _split_block(pieces_x, pieces_y):
+    """The block of :func:`_block` as pieces_x × pieces_y touching boxes."""
+    center, half, rotation = _block()
+    boxes = []
+    for i in range(pieces_x):
+        for j in range(pieces_y):
+            piece = np.array([half[0] / pieces_x, half[1] / pieces_y, half[2]])
+            local = np.array([-half[0] + (2 * i + 1) * piece[0], -half[1] + (2 * j + 1) * piece[1], 0.0])
+            boxes.append(Box(center + rotation @ local, piece, rotation))
+    return tuple(boxes)
+
+
+def test_object_labels_are_connected_components():
+    from avoidman_ros.core.obstacle_objects import compute_object_labels
+
+    unit = np.array([0.5, 0.5, 0.5])
+    a = Box(np.zeros(3), unit)
+    touching = Box(np.array([1.0, 0.0, 0.0]), unit)  # shares a face with a
+    chained = Sphere(np.array([2.0, 0.0, 0.0]), 0.5)  # touches `touching` only
+    gap = Box(np.array([0.0, 1.0 + 1e-5, 0.2]), unit)  # 10 µm from a, 0.2 m above the floor: separate
+    within = Box(np.array([0.0, -1.0 - 5e-7, 0.0]), unit)  # 0.5 µm from a: joined
+    floor = HalfSpace(np.array([0.0, 0.0, 1.0]), -0.5)  # z <= -0.5 touches a's bottom face
+    ceiling = HalfSpace(np.array([0.0, 0.0, -1.0]), -3.0)  # z >= 3: apart from everything
+    labels = compute_object_labels((a, gap, touching, chained, within, floor, ceiling))
+    assert labels.tolist() == [0, 1, 0, 0, 0, 0, 2]
+    # Two half-spaces z <= -0.5 and z >= 3 are 3.5 m apart; z <= 0 and z >= 0 touch.
+    assert compute_object_labels((floor, ceiling)).tolist() == [0, 1]
+    assert compute_object_labels(
+        (HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), HalfSpace(np.array([0.0, 0.0, -1.0]), 0.0))
+    ).tolist() == [0, 0]
+
+
+@pytest.mark.parametrize("pieces", [(2, 1), (1, 2), (5, 1), (2, 3)])
+def test_split_block_leaves_potential_and_gradient_unchanged(planar4_long, pieces):
+    center, half, rotation = _block()
+    single = ObstaclePotential.for_robot(planar4_long, (Box(center, half, rotation),), FirasPotential(1e-2, 0.30))
+    split = ObstaclePotential.for_robot(planar4_long, _split_block(*pieces), FirasPotential(1e-2, 0.30))
+    assert split.object_count == 1
+    q = random_configurations(planar4_long, 400, seed=21)
+    state = planar4_long.compute_chain_state(q)
+    jacobians = planar4_long.kinematics.compute_link_point_jacobians(state)
+    single_clearances, split_clearances = single.compute_clearances(state), split.compute_clearances(state)
+    single_u, split_u = single.compute_potential(single_clearances), split.compute_potential(split_clearances)
+    inside = (single_clearances.clearance_m <= -planar4_long.link_radius_m).any(axis=(1, 2))
+    near = (single_u < 0.0) & ~inside
+    assert inside.sum() > 30 and near.sum() > 30  # both regimes are exercised
+    np.testing.assert_allclose(split_u, single_u, atol=1e-12, rtol=1e-12)
+    # Gradients reach 1e5 (FIRAS slope below the floor): 1e-12 relative to each configuration's largest.
+    split_gradient = split.compute_potential_gradient(split_clearances, jacobians)
+    single_gradient = single.compute_potential_gradient(single_clearances, jacobians)
+    scale = np.maximum(1.0, np.abs(single_gradient).max(axis=1, keepdims=True))
+    assert np.all(np.abs(split_gradient - single_gradient) <= 1e-12 * scale)
+    np.testing.assert_allclose(
+        split.compute_contact_depth(split_clearances), single.compute_contact_depth(single_clearances), atol=1e-12
+    )
+
+
+def test_object_clearances_match_the_reference_rule(pa10):
+    # Overlapping and touching primitives of every type, plus separate ones.
+    from avoidman_ros.core.obstacle_objects import compute_object_labels
+
+    points = pa10.compute_link_points(np.full(7, 0.3))
+    middle = points[4]
+    primitives = (
+        Box(middle + np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.1, 0.1])),
+        Sphere(middle + np.array([0.25, 0.0, 0.0]), 0.08),  # overlaps the box
+        Cylinder(middle + np.array([-0.2, 0.1, 0.0]), 0.05, 0.3),
+        Capsule(middle + np.array([-0.2, 0.1, 0.3]), middle + np.array([0.0, 0.3, 0.4]), 0.05),  # touches it
+        HalfSpace(np.array([0.0, 0.0, 1.0]), 0.05),
+    )
+    labels = compute_object_labels(primitives)
+    potential = ObstaclePotential.for_robot(pa10, primitives, FirasPotential(1e-3, 0.2))
+    np.testing.assert_array_equal(potential.object_labels, labels)
+    q = random_configurations(pa10, 40, seed=5)
+    state = pa10.compute_chain_state(q)
+    clearances = potential.compute_clearances(state)
+    object_clearance = potential.compute_object_clearances(clearances)[0]
+    fractions = pa10.checked_link_end_fractions
+    entered = 0
+    for b in range(len(q)):
+        link_points = pa10.compute_link_points(q[b])
+        for row, link in enumerate(pa10.checked_link_indices):
+            start = link_points[link - 1]
+            end = start + fractions[row] * (link_points[link] - start)
+            expected = reference_object_clearances(primitives, labels, start, end, pa10.link_radius_m)
+            np.testing.assert_allclose(object_clearance[b, row], expected, atol=1e-9)
+            entered += int(np.sum(expected < -pa10.link_radius_m))
+    assert entered > 10
+
+
+def test_potential_gradient_inside_objects_against_finite_differences(planar4_long):
+    # Configurations whose links enter the (split) block: ∂U/∂q of ρ = −r − λ by central differences.
+    potential = ObstaclePotential.for_robot(planar4_long, _split_block(2, 2), FirasPotential(1e-2, 0.30))
+    q_all = random_configurations(planar4_long, 200, seed=8)
+    state = planar4_long.compute_chain_state(q_all)
+    entering = np.flatnonzero((potential.compute_clearances(state).clearance_m < -0.06).any(axis=(1, 2)))
+    assert entering.size > 20
+    step = 1e-7
+
+    def potential_at(q):
+        return potential.compute_potential(potential.compute_clearances(planar4_long.compute_chain_state(q)))[0]
+
+    for b in entering[:20]:
+        q = q_all[b : b + 1]
+        one = planar4_long.compute_chain_state(q)
+        analytic = potential.compute_potential_gradient(
+            potential.compute_clearances(one), planar4_long.kinematics.compute_link_point_jacobians(one)
+        )[0]
+        numeric = np.empty(4)
+        for j in range(4):
+            offset = np.zeros((1, 4))
+            offset[0, j] = step
+            plus, minus = (potential_at(q + offset), potential_at(q - offset))
+            numeric[j] = (plus - minus) / (2 * step)
+        np.testing.assert_allclose(analytic, numeric, rtol=1e-5, atol=1e-5 * np.abs(numeric).max())
+
+
+def test_shortened_last_link_clearance_equals_coal(pa10, planar4_long):
+    import coal
+
+    from avoidman_ros.core.camera import to_coal_shape
+
+    for robot in (pa10, planar4_long):
+        points = robot.compute_link_points(np.full(robot.nq, 0.3))
+        hand = points[-1]
+        primitives = (
+            Box(hand + np.array([0.1, 0.05, 0.0]), np.array([0.05, 0.08, 0.3])),
+            Sphere(hand + np.array([0.0, 0.15, 0.0]), 0.04),
+            Cylinder(hand + np.array([-0.1, 0.1, 0.0]), 0.03, 0.4),
+            Capsule(hand - 0.1, hand + np.array([0.0, 0.0, 0.1]), 0.02),
+        )
+        q = random_configurations(robot, 30, seed=17) * 0.2 + 0.3
+        state = robot.compute_chain_state(q)
+        clearances = compute_link_clearances(
+            state, primitives, robot.link_radius_m, robot.checked_link_indices, robot.checked_link_end_fractions
+        )
+        assert robot.checked_link_indices[-1] == robot.nq
+        kept_length = robot.link_lengths_m[-1] - robot.tip_allowance_m
+        compared = 0
+        for b in range(len(q)):
+            link_points = robot.compute_link_points(q[b])
+            start, end = link_points[-2], link_points[-1]
+            axis = (end - start) / np.linalg.norm(end - start)
+            link_shape, placement = to_coal_shape(Capsule(start, start + kept_length * axis, robot.link_radius_m))
+            for k, primitive in enumerate(primitives):
+                shape, shape_placement = to_coal_shape(primitive)
+                request = coal.DistanceRequest()
+                request.gjk_tolerance = 1e-12
+                distance = coal.distance(link_shape, placement, shape, shape_placement, request, coal.DistanceResult())
+                if distance > 1e-6:  # coal's penetration depth is another quantity
+                    assert clearances.clearance_m[b, -1, k] == pytest.approx(distance, abs=1e-9)
+                    compared += 1
+        assert compared > 30

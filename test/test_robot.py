@@ -142,3 +142,34 @@ def test_collision_model_capsules_follow_the_links(pa10):
         assert obj.geometry.radius == 0.05
         np.testing.assert_allclose(placement.act(np.array([0, 0, -half_length])), points[link - 1], atol=1e-12)
         np.testing.assert_allclose(placement.act(np.array([0, 0, half_length])), points[link], atol=1e-12)
+
+
+def test_tip_allowance_defaults_validation_and_checked_links():
+    from avoidman_ros.core.configuration import ConfigurationError
+    from avoidman_ros.core.scenario import load_scenario
+
+    # Registry defaults: three link radii on the planar arms, 0.12 m on the pa10's 0.16 m last link.
+    expected = {"planar4_025": 0.06, "planar4_100": 0.15, "planar7_025": 0.06, "pa10": 0.12}
+    for name, allowance in expected.items():
+        robot = load_robot(name)
+        assert robot.tip_allowance_m == allowance
+        assert robot.checked_link_indices == tuple(range(1, robot.nq + 1))
+        fractions = robot.checked_link_end_fractions
+        np.testing.assert_array_equal(fractions[:-1], 1.0)
+        assert fractions[-1] == pytest.approx(1.0 - allowance / robot.link_lengths_m[-1], abs=1e-15)
+    # A PA10 tool shorter than the default allowance: the last link is left unchecked.
+    short = load_robot("pa10", tool_length_m=0.0)
+    assert short.tip_allowance_m == pytest.approx(0.07) and short.checked_link_indices == tuple(range(1, 7))
+    assert load_robot("planar4_100", tip_allowance_m=0.0).checked_link_end_fractions[-1] == 1.0
+    for bad in (-0.01, 1.0, 2.0):
+        with pytest.raises(ValueError, match="tip_allowance_m must be >= 0 and < the last link's length 1 m"):
+            load_robot("planar4_100", tip_allowance_m=bad)
+    scenario = load_scenario("planar_af", ["robot.tip_allowance_m=0.25"])
+    assert scenario.tip_allowance_m == 0.25 and scenario.build_robot().tip_allowance_m == 0.25
+    for bad, message in (("-0.1", "expected a number >= 0, got -0.1"),
+                         ("1.0", "expected a number >= 0 and < the last link's length 1 m, got 1"),
+                         ("near", "expected a finite number")):
+        with pytest.raises(ConfigurationError) as caught:
+            load_scenario("planar_af", [f"robot.tip_allowance_m={bad}"])
+        text = str(caught.value)
+        assert "planar_af.yaml" in text and "robot.tip_allowance_m" in text and message in text and "\n" not in text

@@ -337,7 +337,7 @@ def test_overrides_change_values(planar_af):
 def test_resolve_mode_parameters_merges_defaults_with_mode_overrides(planar_af):
     single = resolve_mode_parameters(planar_af, "single_preview")
     assert (single.preview_time_s, single.preview_count, single.weights) == (10.0, 1, (1.0,))
-    assert single.kv == planar_af.controller.kv and single.redundancy_joints == (0, 1)
+    assert single.kv == planar_af.controller.kv and single.redundancy_joints == (0, 1, 2, 3)  # 000 eq.24: all joints
     multi = resolve_mode_parameters(planar_af, "multi_preview")
     assert (multi.preview_time_s, multi.preview_count, multi.weights) == (5.0, 3, (0.30, 0.65, 0.05))
     with pytest.raises(ValueError, match="unknown mode"):

@@ -155,10 +155,12 @@ def test_min_clearance_and_obstacle_ids(planar4):
     # Links 1 and 2 pass through the sphere's centre: depth = sphere radius + link radius.
     assert [(e.link, e.obstacle_id) for e in result.collisions] == [(2, "object:0")]
     assert result.collisions[0].depth_m == pytest.approx(0.05 + planar4.link_radius_m)
-    # Link 1 ends at (0, 0.25): clearance 0.4 − 0.05 − 0.25 − radius; link 3 runs along x at y = 0.5.
+    # Link 1 ends at (0, 0.25): clearance 0.4 − 0.05 − 0.25 − radius; link 3 runs along x at y = 0.5;
+    # link 4 (checked short of its tip allowance) starts at (0.25, 0.5), its point nearest the centre.
     np.testing.assert_allclose(
         result.min_clearance_m,
-        [0.1 - planar4.link_radius_m, -(0.05 + planar4.link_radius_m), 0.1 - 0.05 - planar4.link_radius_m],
+        [0.1 - planar4.link_radius_m, -(0.05 + planar4.link_radius_m), 0.1 - 0.05 - planar4.link_radius_m,
+         np.hypot(0.25, 0.1) - 0.05 - planar4.link_radius_m],
         atol=1e-12,
     )
     free = KinematicSimulator(planar4, step_s=STEP_S)
@@ -249,3 +251,89 @@ def test_episode_records_the_simulators_own_collisions_from_the_monitor_clearanc
         assert list(stage.simulator.collision_events) == list(events)
         collided += bool(events)
     assert collided > 5
+
+
+def _robot_with_allowance(name, allowance_m=None):
+    """A fresh robot (the session fixtures are shared) with its tip allowance set, m."""
+    from avoidman_ros.core.robots import load_robot
+
+    robot = load_robot(name)
+    if allowance_m is not None:
+        robot.tip_allowance_m = float(allowance_m)
+    return robot
+
+
+def test_only_the_last_link_penetrating_is_a_collision():
+    # Stretched planar4_100 arm on the x axis; a box across link 4 around x = 3.5 (links 1..3 clear).
+    robot = _robot_with_allowance("planar4_100")
+    assert robot.tip_allowance_m == 0.15 and robot.checked_link_indices == (1, 2, 3, 4)
+    box = Box(np.array([3.5, 0.0, 0.0]), np.array([0.1, 0.3, 0.3]))
+    simulator = KinematicSimulator(robot, step_s=STEP_S, world=static_world(box))
+    simulator.reset(np.zeros(4))
+    result = simulator.step(np.zeros(4))
+    assert [(event.link, event.obstacle_index) for event in result.collisions] == [(4, 0)]
+    # Link 4 runs through the box: its deepest point is 0.3 m from the top and bottom faces,
+    # 0.1 m from the x faces, so the depth is 0.1 m + radius. Link 3 ends 0.4 m before the box.
+    assert result.collisions[0].depth_m == pytest.approx(0.1 + robot.link_radius_m, abs=1e-12)
+    np.testing.assert_allclose(result.min_clearance_m[2:], [0.4 - robot.link_radius_m, -(0.1 + robot.link_radius_m)],
+                               atol=1e-12)
+    # The same box within the tip allowance (the hand end, x ∈ [3.85, 4]) is no collision.
+    tip = Box(np.array([4.0, 0.0, 0.0]), np.array([0.1 - 1e-3, 0.3, 0.3]))
+    clear = KinematicSimulator(robot, step_s=STEP_S, world=static_world(tip))
+    clear.reset(np.zeros(4))
+    tip_result = clear.step(np.zeros(4))
+    assert tip_result.collisions == ()
+    assert tip_result.min_clearance_m[3] == pytest.approx(0.05 + 1e-3 - robot.link_radius_m, abs=1e-12)
+    # Without the last link checked (allowance = its length: the old behaviour) nothing collides.
+    old = _robot_with_allowance("planar4_100", robot.link_lengths_m[-1])
+    assert old.checked_link_indices == (1, 2, 3)
+    unchecked = KinematicSimulator(old, step_s=STEP_S, world=static_world(box))
+    unchecked.reset(np.zeros(4))
+    assert unchecked.step(np.zeros(4)).collisions == ()
+
+
+def test_allowance_of_the_whole_link_reproduces_the_intermediate_link_clearances(pa10):
+    from avoidman_ros.core.potential import compute_link_clearances
+
+    robot = _robot_with_allowance("pa10", float(pa10.link_lengths_m[-1]))
+    points = robot.compute_link_points(np.full(7, 0.3))
+    obstacles = (Box(points[4] + np.array([0.1, 0.0, 0.0]), np.array([0.1, 0.1, 0.3])),
+                 Sphere(points[6] + np.array([0.0, 0.1, 0.0]), 0.1))
+    simulator = KinematicSimulator(robot, step_s=STEP_S, world=static_world(*obstacles))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = np.full(7, 0.3) + rng.normal(0.0, 0.3, 7)
+        events, minimum = simulator.compute_contacts(q, 0.0)
+        old = compute_link_clearances(robot.compute_chain_state(q[None]), obstacles, robot.link_radius_m, range(1, 7))
+        assert minimum.tobytes() == old.minimum_per_link()[0].tobytes()
+        assert len(events) == int(np.count_nonzero(old.clearance_m[0] <= 0.0))
+
+
+def test_split_working_object_leaves_a_planar_af_episode_unchanged():
+    # The left block of planar_af as two touching boxes (one above the other), and the pocket
+    # ceiling as five: one object each, so the same potential, plans and motion.
+    import copy
+
+    from avoidman_ros.core.episode import run_episode
+    from avoidman_ros.core.scenario import load_scenario, parse_scenario
+
+    scenario = load_scenario("planar_af", ["simulation.duration_s=1.5"])
+    raw = copy.deepcopy(dict(scenario.raw))
+    raw["world"] = copy.deepcopy(dict(raw["world"]))
+    left, ceiling, right = raw["world"]["working_object"]
+    pieces = [
+        {"type": "box", "center_m": [0.125, 1.75, 0.0], "half_extents_m": [0.725, 0.35, 0.5]},
+        {"type": "box", "center_m": [0.125, 2.45, 0.0], "half_extents_m": [0.725, 0.35, 0.5]},
+    ]
+    for i in range(5):
+        pieces.append({"type": "box", "center_m": [0.85 + 0.075 + 0.15 * i, 2.475, 0.0],
+                       "half_extents_m": [0.075, 0.325, 0.5]})
+    raw["world"]["working_object"] = pieces + [right]
+    split = parse_scenario(raw, scenario.source, scenario.name)
+    assert ceiling["center_m"] == [1.225, 2.475, 0.0] and left["center_m"] == [0.125, 2.10, 0.0]
+    for mode in ("multi_preview", "potential"):
+        original, divided = run_episode(scenario, mode, seed=0), run_episode(split, mode, seed=0)
+        np.testing.assert_allclose(np.array(divided.trace.configurations), np.array(original.trace.configurations),
+                                   atol=1e-9, rtol=0)
+        for key in ("collided", "min_clearance", "amsip_mean", "amsip_min", "tracking_rms"):
+            assert divided.summary[key] == pytest.approx(original.summary[key], abs=1e-9)

@@ -15,10 +15,12 @@ from avoidman_ros.core import avoidance, geometry
 from avoidman_ros.core.amsip import AmsipEvaluator, _generic_ranks
 from avoidman_ros.core.controllers import ControllerInput, ControllerParameters, PotentialController
 from avoidman_ros.core.geometry import Box, Capsule, Cylinder, HalfSpace, Sphere, rpy_to_rotation
+from avoidman_ros.core.obstacle_objects import compute_object_labels
 from avoidman_ros.core.potential import FirasPotential, ObstaclePotential, compute_link_clearances
 from avoidman_ros.core.robot import HandTarget
 from avoidman_ros.core.robots import load_robot
 from conftest import random_configurations
+from test_potential import reference_object_clearances
 
 TOLERANCE = 1e-9
 ROBOTS = ("planar4_025", "planar4_100", "planar7_025", "pa10")
@@ -119,6 +121,7 @@ def test_amsip_batch_equals_reference(robot):
     firas = FirasPotential(1e-3, 0.2)
     links = range(1, robot.nq)
     evaluator = AmsipEvaluator(robot, ObstaclePotential(obstacles, firas, robot.link_radius_m, links))
+    labels = compute_object_labels(obstacles)
     q_all = _configurations(robot, count=48, seed=3)
     batch = evaluator.compute_batch(q_all)
     _, reference_volumes, reference_manipulability = _reference_volumes(robot, q_all, evaluator.nominal_ranks)
@@ -132,8 +135,12 @@ def test_amsip_batch_equals_reference(robot):
                 assert batch.clearances.clearance_m[b, row, k] == pytest.approx(
                     float(one.signed_distance_m) - robot.link_radius_m, abs=TOLERANCE
                 )
-        clearance = batch.clearances.clearance_m[b]
-        expected_u = 0.0 - float(np.sum(firas.compute_value(clearance)))
+        # U is summed over links × objects (touching primitives form one object).
+        object_clearance = np.array([
+            reference_object_clearances(obstacles, labels, points[link - 1], points[link], robot.link_radius_m)
+            for link in links
+        ])
+        expected_u = 0.0 - float(np.sum(firas.compute_value(object_clearance)))
         assert batch.potential[b] == pytest.approx(expected_u, abs=TOLERANCE, rel=1e-9)
 
 
@@ -170,7 +177,10 @@ def test_potential_controller_equals_the_full_clearance_gradient(pa10):
     obstacles = _scene(pa10)
     parameters = ControllerParameters(potential_gain=1e-3, influence_distance_m=0.1, joint_limit_gain=0.0)
     controller = PotentialController(pa10, parameters)
-    reference = ObstaclePotential(obstacles, controller.firas, pa10.link_radius_m, range(1, 7))
+    # The controller's links: 1..6 and link 7 short of the tip allowance.
+    reference = ObstaclePotential(
+        obstacles, controller.firas, pa10.link_radius_m, range(1, 8), pa10.checked_link_end_fractions
+    )
     for q in random_configurations(pa10, 20, seed=13):
         position, _ = pa10.compute_hand_pose(q)
         target = HandTarget(position, np.array([0.0, 0.0, -1.0]))
@@ -299,38 +309,6 @@ def test_compiled_amsip_equals_the_numpy_reference_bitwise(robot, variant):
         for b in (0, len(q_all) - 1):  # one configuration, as the truth monitor asks
             one = evaluator.compute_batch(q_all[b], exact_clearances=exact)
             _assert_batches_equal(one, evaluator.compute_batch_reference(q_all[b : b + 1], exact_clearances=exact))
-
-
-@pytest.mark.parametrize("samples", [1, 7])
-def test_compiled_transition_clearances_equal_the_reference_bitwise(robot, samples):
-    from avoidman_ros.core.planner import compute_transition_clearances, compute_transition_clearances_reference
-
-    evaluator = AmsipEvaluator(
-        robot, ObstaclePotential(_scene(robot), FirasPotential(1e-3, 0.2), robot.link_radius_m, range(1, robot.nq))
-    )
-    starts = _configurations(robot, count=30, seed=4)
-    ends = starts[::-1] + 0.3
-    compiled = compute_transition_clearances(robot, evaluator, starts, ends, samples)
-    reference = compute_transition_clearances_reference(robot, evaluator, starts, ends, samples, chunk_size=50)
-    np.testing.assert_array_equal(compiled, reference)
-    assert np.any(compiled <= 0.0)  # contacts among the edges
-
-
-@pytest.mark.parametrize("threshold", [-0.05, 0.0, 0.03])
-def test_pruned_transition_clearances_give_the_same_edge_test(robot, threshold):
-    from avoidman_ros.core.planner import compute_transition_clearances
-
-    evaluator = AmsipEvaluator(
-        robot, ObstaclePotential(_scene(robot), FirasPotential(1e-3, 0.2), robot.link_radius_m, range(1, robot.nq))
-    )
-    starts = _configurations(robot, count=40, seed=8)
-    ends = starts[::-1] * 0.5 + 0.2
-    exact = compute_transition_clearances(robot, evaluator, starts, ends, 5)
-    pruned = compute_transition_clearances(robot, evaluator, starts, ends, 5, exact_below_m=threshold)
-    np.testing.assert_array_equal(pruned > threshold, exact > threshold)
-    at_or_below = pruned <= threshold
-    np.testing.assert_array_equal(pruned[at_or_below], exact[at_or_below])
-    assert np.all(pruned >= exact)
 
 
 def test_amsip_where_equals_the_gathered_batch_bitwise(robot):

@@ -238,7 +238,7 @@ def run_compared_episode(scenario_name: str, runner: str, duration_s: float | No
     robot = scenario.build_robot()
     mode = "multi_preview" if runner == "pink" else runner
     parameters = build_controller_parameters(scenario, mode)
-    measuring = MeasurementStage(scenario, robot, parameters, seed)
+    measuring = MeasurementStage(scenario, robot, parameters, seed, mode)
     simulation = SimulationStage(scenario, robot)
     h = scenario.simulation.step_s
     if runner == "pink":

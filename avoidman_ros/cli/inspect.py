@@ -78,9 +78,7 @@ def inspect(robot_name: str, q: np.ndarray, obstacle_path: str | None) -> dict:
         obstacles = contents.obstacles
         gain = contents.potential_gain if contents.potential_gain is not None else gain
         influence = contents.influence_distance_m if contents.influence_distance_m is not None else influence
-    potential = ObstaclePotential(
-        obstacles, FirasPotential(gain, influence), robot.link_radius_m, range(1, robot.nq)
-    )
+    potential = ObstaclePotential.for_robot(robot, obstacles, FirasPotential(gain, influence))
     evaluator = AmsipEvaluator(robot, potential)
     batch = evaluator.compute_batch(q[None])
     ellipsoids = evaluator.compute_ellipsoids(q)

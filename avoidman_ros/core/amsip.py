@@ -1,9 +1,13 @@
 """AMSIP: avoidance manipulability shape index with potential, :math:`S = E + U` (000 eq.22).
 
-Contact choice (documented as ALGORITHMS.md §2 asks): when any intermediate link touches or
-penetrates an obstacle (clearance ρ ≤ 0) the index is capped,
+Contact choice (documented as ALGORITHMS.md §2 asks): when any checked link (the intermediate
+links and the hand link short of its tip allowance) touches or penetrates an obstacle (clearance
+ρ ≤ 0) the index is capped,
 :math:`S = \\min(E + U,\\; -(1 + \\sum \\text{depth}/1\\,\\mathrm{m}))`, so S < 0 on contact whatever
-the FIRAS gain, and deeper penetration scores lower. Away from contact S = E + U exactly; since
+the FIRAS gain, and deeper penetration scores lower. The depth is summed over links × objects
+(depth = max(0, −ρ_link,object), ρ to an object being the minimum over its primitives as in
+:mod:`~avoidman_ros.core.potential`), so an object described by more primitives does not count
+twice. AMSI E stays over the intermediate links 1..n−1 (000 eq.21). Away from contact S = E + U exactly; since
 U → −∞ as ρ → 0⁺ (bounded only by the linear floor of
 :class:`~avoidman_ros.core.potential.FirasPotential`), S also falls below zero before contact.
 """
@@ -15,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoidman_ros.core import avoidance, compiled, kinematics, segment_kernels
+from avoidman_ros.core import avoidance, compiled, kinematics, obstacle_objects, segment_kernels
 from avoidman_ros.core.avoidance import (
     AvoidanceEllipsoid,
     compute_amsi,
@@ -28,6 +32,7 @@ from avoidman_ros.core.avoidance import (
 )
 from avoidman_ros.core.compiled import kernel_calling, pairwise_sum
 from avoidman_ros.core.kinematics import _compute_chain_and_jacobians
+from avoidman_ros.core.obstacle_objects import compute_object_row
 from avoidman_ros.core.potential import (
     JointLimitBarrier,
     LinkClearances,
@@ -48,8 +53,8 @@ class AmsipBatch:
         ranks: Rank of ¹M_i for the intermediate links, (B, n-1).
         volumes: ¹V_i, (B, n-1).
         manipulability: Yoshikawa w, (B,).
-        min_clearance_m: Smallest clearance of any intermediate link to any obstacle, (B,).
-        contact: True where some intermediate link has clearance ≤ 0, (B,).
+        min_clearance_m: Smallest clearance of any checked link to any obstacle, (B,).
+        contact: True where some checked link has clearance ≤ 0, (B,).
         clearances: The per-link, per-primitive query.
     """
 
@@ -71,7 +76,7 @@ def cap_contacts(amsip: np.ndarray, contact: np.ndarray, depth_m: np.ndarray) ->
     Args:
         amsip: E + U of each configuration.
         contact: True where the minimum clearance is ≤ 0.
-        depth_m: Sum of the penetration depths of every (link, primitive) pair, m.
+        depth_m: Sum of the penetration depths of every (link, object) pair, m.
     """
     return np.where(contact, np.minimum(amsip, -(1.0 + depth_m)), amsip)
 
@@ -80,7 +85,7 @@ class AmsipEvaluator:
 
     Attributes:
         robot: The manipulator.
-        obstacle_potential: FIRAS potential of the intermediate links.
+        obstacle_potential: FIRAS potential of the checked links (per object).
         joint_limit_barrier: Optional barrier added to U.
         link_weights: a_i of AMSI, (n-1,).
         nominal_ranks: Dimension in which each link's volume is measured (000 §V-A), (n-1,):
@@ -155,7 +160,8 @@ class AmsipEvaluator:
                 q, selected, chain._constant, chain._cosine, chain._sine, chain._hand,
                 chain.axes, self._nominal, avoidance._BALL_VOLUMES, float(avoidance.DEFAULT_RANK_TOLERANCE),
                 avoidance._QR_SUSPICION_RATIO, potential_model._checked_links(self.robot.nq),
-                obstacle_set._packed_kinds, obstacle_set._packed_rows, potential_model.link_radius_m,
+                potential_model.link_end_fractions, obstacle_set._packed_kinds, obstacle_set._packed_rows,
+                potential_model.object_labels, potential_model.object_count, potential_model.link_radius_m,
                 potential_model.near_cutoff_m, 0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m,
                 firas.influence_distance_m, firas.floor_distance_m, self.link_weights, amsip,
             )
@@ -204,6 +210,7 @@ class AmsipEvaluator:
             barrier = self.joint_limit_barrier.compute_value(q)
         shape = (batch, link_count, obstacle_count)
         clearance, fraction, gradient = np.empty(shape), np.empty(shape), np.empty(shape + (3,))
+        inside, link_length = np.empty(shape + (2,)), np.zeros(shape[:2])
         tip_count = point_jacobians.shape[1] - 2
         ranks = np.empty((batch, tip_count), dtype=np.int64)
         volumes = np.empty((batch, tip_count))
@@ -214,12 +221,13 @@ class AmsipEvaluator:
         fallback_count = _evaluate(
             point_jacobians, task_jacobians, robot.workspace_dimension, self._nominal, avoidance._BALL_VOLUMES,
             float(avoidance.DEFAULT_RANK_TOLERANCE), avoidance._QR_SUSPICION_RATIO,
-            state.joint_origins_m, state.hand_position_m, links, obstacle_set._packed_kinds,
-            obstacle_set._packed_rows, potential_model.link_radius_m,
+            state.joint_origins_m, state.hand_position_m, links, potential_model.link_end_fractions,
+            obstacle_set._packed_kinds, obstacle_set._packed_rows, potential_model.object_labels,
+            potential_model.object_count, potential_model.link_radius_m,
             math.inf if exact_clearances else potential_model.near_cutoff_m,
             0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m, firas.influence_distance_m,
             firas.floor_distance_m, self.link_weights, barrier, self.joint_limit_barrier is not None,
-            ranks, volumes, manipulability, fallback, clearance, fraction, gradient, scalars,
+            ranks, volumes, manipulability, fallback, clearance, fraction, gradient, inside, link_length, scalars,
         )
         potential, min_clearance, depth, amsi, amsip = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
         contact = scalars[5] != 0.0
@@ -243,7 +251,9 @@ class AmsipEvaluator:
             manipulability=manipulability,
             min_clearance_m=min_clearance,
             contact=contact,
-            clearances=LinkClearances(clearance, fraction, gradient, potential_model.link_indices),
+            clearances=LinkClearances(
+                clearance, fraction, gradient, potential_model.link_indices, inside, link_length, state
+            ),
         )
 
     def compute_batch_reference(self, configurations: np.ndarray, exact_clearances: bool = True) -> AmsipBatch:
@@ -268,7 +278,7 @@ class AmsipEvaluator:
         per_link = clearances.minimum_per_link()
         min_clearance = per_link.min(axis=-1)
         contact = min_clearance <= 0.0
-        depth = np.sum(np.clip(-clearances.clearance_m, 0.0, None), axis=(-2, -1))
+        depth = self.obstacle_potential.compute_contact_depth(clearances)
         amsip = cap_contacts(amsi + potential, contact, depth)
         return AmsipBatch(
             amsi=amsi,
@@ -320,19 +330,22 @@ def _generic_ranks(robot: Robot, sample_count: int = 32) -> np.ndarray:
     return _NOMINAL_RANK_CACHE[key]
 
 
-@kernel_calling(avoidance, segment_kernels, compiled)
+@kernel_calling(avoidance, segment_kernels, compiled, obstacle_objects)
 def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, ball_volumes, rank_tolerance,
-              suspicion_ratio, origins, hand_position, links, kinds, rows, radius_m, cutoff_m, half_gain,
+              suspicion_ratio, origins, hand_position, links, end_fractions, kinds, rows, labels, object_count,
+              radius_m, cutoff_m, half_gain,
               negative_gain, inverse_influence, influence_m, floor_m, weights, barrier, use_barrier,
-              ranks, volumes, manipulability, fallback, clearance, fraction, gradient, scalars):
+              ranks, volumes, manipulability, fallback, clearance, fraction, gradient, inside, link_length, scalars):
     """Everything of :meth:`AmsipEvaluator.compute_batch` after the kinematics, one configuration at a time.
 
     Each step repeats the numpy reference's operations in its order, so the results are the same
     bits: the volumes (:func:`~avoidman_ros.core.avoidance._compute_volumes`), the capsule
     clearances (:func:`~avoidman_ros.core.segment_kernels.compute_capsule_clearances`), the
-    FIRAS energy of every pair as in :meth:`FirasPotential.compute_value_and_derivative`
-    (003 eq.22), U = 0 − Σu with numpy's summation order (:func:`pairwise_sum`), the joint-limit
-    barrier added after, the penetration depth, S = E + U (000 eq.22) and the contact cap.
+    clearance of every (link, object) pair (the minimum over the object's primitives, NaN if any
+    is NaN, as :meth:`ObstaclePotential.compute_object_clearances`), its FIRAS energy as in
+    :meth:`FirasPotential.compute_value_and_derivative` (003 eq.22), U = 0 − Σu with numpy's
+    summation order (:func:`pairwise_sum`), the joint-limit barrier added after, the penetration
+    depth per (link, object), S = E + U (000 eq.22) and the contact cap.
 
     ``scalars`` rows: U, min clearance, depth, E, S, contact (1.0/0.0). E and S of rows with
     ``fallback`` set are placeholders (the caller redoes them).
@@ -345,31 +358,38 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
         suspicion_ratio, ranks, volumes, manipulability, fallback,
     )
     batch, link_count, obstacle_count = clearance.shape
-    compute_capsule_clearances(origins, hand_position, links, kinds, rows, radius_m, cutoff_m, clearance, fraction,
-                               gradient)
-    pair_count = link_count * obstacle_count
+    compute_capsule_clearances(origins, hand_position, links, end_fractions, kinds, rows, radius_m, cutoff_m,
+                               clearance, fraction, gradient, inside, link_length)
+    pair_count = link_count * object_count
     energies = np.empty(pair_count)
     depths = np.empty(pair_count)
+    nearest = np.empty(pair_count)
+    closest = np.empty(pair_count, dtype=np.int64)
+    starts = np.empty(obstacle_count)
+    ends = np.empty(obstacle_count)
     for b in range(batch):
         lowest = np.inf
         for l in range(link_count):
             for k in range(obstacle_count):
                 rho = clearance[b, l, k]
-                # FIRAS u(ρ), linear below the floor, 0 beyond ρ₀ (np.where picks, NaN → 0).
-                pair = l * obstacle_count + k
-                if rho <= influence_m:
-                    clipped = rho if rho >= floor_m or math.isnan(rho) else floor_m
-                    excess = 1.0 / clipped - inverse_influence
-                    value = half_gain * (excess * excess)
-                    if rho < floor_m:
-                        slope = negative_gain * excess / (clipped * clipped)
-                        value = value + slope * (rho - floor_m)
-                    energies[pair] = value
-                else:
-                    energies[pair] = 0.0
-                depths[pair] = -rho if -rho > 0.0 or math.isnan(rho) else 0.0
                 if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
                     lowest = rho
+        compute_object_row(clearance, inside, link_length, labels, object_count, radius_m, b, nearest, closest,
+                           starts, ends)
+        for pair in range(pair_count):
+            rho = nearest[pair]
+            # FIRAS u(ρ), linear below the floor, 0 beyond ρ₀ (np.where picks, NaN → 0).
+            if rho <= influence_m:
+                clipped = rho if rho >= floor_m or math.isnan(rho) else floor_m
+                excess = 1.0 / clipped - inverse_influence
+                value = half_gain * (excess * excess)
+                if rho < floor_m:
+                    slope = negative_gain * excess / (clipped * clipped)
+                    value = value + slope * (rho - floor_m)
+                energies[pair] = value
+            else:
+                energies[pair] = 0.0
+            depths[pair] = -rho if -rho > 0.0 or math.isnan(rho) else 0.0
         potential = 0.0 - (0.0 + pairwise_sum(energies, 0, pair_count))
         if use_barrier:
             potential = potential + barrier[b]
@@ -397,9 +417,10 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
     return fallback_count
 
 
-@kernel_calling(avoidance, segment_kernels, compiled, kinematics)
+@kernel_calling(avoidance, segment_kernels, compiled, kinematics, obstacle_objects)
 def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, ball_volumes, rank_tolerance,
-                   suspicion_ratio, links, kinds, rows, radius_m, cutoff_m, half_gain, negative_gain,
+                   suspicion_ratio, links, end_fractions, kinds, rows, labels, object_count, radius_m, cutoff_m,
+                   half_gain, negative_gain,
                    inverse_influence, influence_m, floor_m, weights, amsip):
     """:meth:`AmsipEvaluator.compute_amsip_where` of a planar arm: gather, kinematics, :func:`_evaluate`.
 
@@ -439,12 +460,15 @@ def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, bal
     clearance = np.empty((count, link_count, obstacle_count))
     fraction = np.empty((count, link_count, obstacle_count))
     gradient = np.empty((count, link_count, obstacle_count, 3))
+    inside = np.empty((count, link_count, obstacle_count, 2))
+    link_length = np.zeros((count, link_count))
     scalars = np.empty((6, count))
     fallback_count = _evaluate(
         jacobians, jacobians[:, joints, :2, :], 2, nominal, ball_volumes, rank_tolerance, suspicion_ratio, origins,
-        hand_position, links, kinds, rows, radius_m, cutoff_m, half_gain, negative_gain, inverse_influence,
+        hand_position, links, end_fractions, kinds, rows, labels, object_count, radius_m, cutoff_m, half_gain,
+        negative_gain, inverse_influence,
         influence_m, floor_m, weights, np.zeros(0), False, ranks, volumes, manipulability, fallback, clearance,
-        fraction, gradient, scalars,
+        fraction, gradient, inside, link_length, scalars,
     )
     if fallback_count:
         return False

@@ -70,6 +70,8 @@ class Measurement:
         seen_obstacles: Every primitive seen so far, at its last seen pose, in world order
             (working object first).
         seen_obstacle_ids: Stable ids (:mod:`avoidman_ros.core.world`) aligned with ``seen_obstacles``.
+        path_targets: The hand path at t + j·t̂/M, j = 1..pM, None outside the window (M path
+            samples per preview; ``future_targets`` is every M-th); None when not measured.
     """
 
     time_s: float
@@ -77,6 +79,14 @@ class Measurement:
     future_targets: list[HandTarget | None]
     seen_obstacles: tuple[Primitive, ...]
     seen_obstacle_ids: tuple[str, ...] = ()
+    path_targets: list[HandTarget | None] | None = None
+
+    @property
+    def path_samples_per_preview(self) -> int:
+        """M: path samples per preview interval (1 without path samples)."""
+        if self.path_targets is None or not self.future_targets:
+            return 1
+        return len(self.path_targets) // len(self.future_targets)
 
     @property
     def visible_count(self) -> int:
@@ -281,7 +291,7 @@ class CameraWindow:
         self.rng: np.random.Generator = np.random.default_rng(self.seed)
         self.memory: dict[str, Primitive] = {}
         self._sorted_ids: tuple[World, tuple[str, ...], tuple[str, ...]] | None = None
-        self._offsets: tuple[tuple, np.ndarray] | None = None
+        self._offsets: dict[tuple, np.ndarray] = {}
         self._half_extents_list: tuple[float, ...] = () if self.half_extents_m is None else tuple(self.half_extents_m.tolist())
         self._coal_shapes: weakref.WeakKeyDictionary[
             Primitive, tuple[coal.CollisionGeometry, coal.Transform3s, tuple[int, np.ndarray] | None]
@@ -366,6 +376,7 @@ class CameraWindow:
         world: World,
         preview_time_s: float,
         preview_count: int,
+        path_samples_per_preview: int = 1,
     ) -> Measurement:
         """Measure at time t and update the obstacle memory.
 
@@ -376,6 +387,9 @@ class CameraWindow:
             world: Ground-truth environment.
             preview_time_s: Preview interval t̂, s (> 0).
             preview_count: Number of previews p (≥ 0).
+            path_samples_per_preview: M ≥ 1: the hand path is measured at t + j·t̂/M,
+                j = 1..pM (the motion between two previews is checked along these samples,
+                core/reachability.py); sample iM is r_d(t_i*).
 
         Returns:
             The :class:`Measurement`.
@@ -384,9 +398,14 @@ class CameraWindow:
             raise ValueError(f"preview_time_s must be > 0, got {preview_time_s!r}")
         if int(preview_count) != preview_count or preview_count < 0:
             raise ValueError(f"preview_count must be an integer >= 0, got {preview_count!r}")
+        if int(path_samples_per_preview) != path_samples_per_preview or path_samples_per_preview < 1:
+            raise ValueError(f"path_samples_per_preview must be an integer >= 1, got {path_samples_per_preview!r}")
+        samples = int(path_samples_per_preview)
         hand = np.asarray(hand_position_m, dtype=float).reshape(3)
         future_times = float(time_s) + self._preview_offsets(preview_time_s, int(preview_count))
-        targets = trajectory.compute_targets(future_times)
+        path_times = future_times if samples == 1 else float(time_s) + self._preview_offsets(
+            preview_time_s, int(preview_count), samples)
+        targets = trajectory.compute_targets(path_times)
         center = hand + self.offset_m
         if self.shape == "box":
             # contains_points on floats (the same subtraction, abs and comparison per axis).
@@ -423,17 +442,21 @@ class CameraWindow:
         return Measurement(
             time_s=float(time_s),
             future_times_s=future_times,
-            future_targets=future_targets,
+            future_targets=future_targets if samples == 1 else future_targets[samples - 1 :: samples],
             seen_obstacles=tuple([memory[identifier] for identifier in ids]),
             seen_obstacle_ids=ids,
+            path_targets=future_targets,
         )
 
-    def _preview_offsets(self, preview_time_s: float, preview_count: int) -> np.ndarray:
-        """t̂·(1..p), computed once per (t̂, p): the mode's values, the same every step (read-only)."""
-        key = (type(preview_time_s), preview_time_s, preview_count)
-        cached = self._offsets
-        if cached is None or cached[0] != key:
-            offsets = preview_time_s * np.arange(1, preview_count + 1, dtype=float)
-            offsets.setflags(write=False)
-            cached = self._offsets = (key, offsets)
-        return cached[1]
+    def _preview_offsets(self, preview_time_s: float, preview_count: int, samples: int = 1) -> np.ndarray:
+        """t̂·(j/M), j = 1..pM, computed once per (t̂, p, M): the same every step (read-only).
+
+        j/M is exact for j = iM, so sample iM lies at exactly t̂·i, the future time t_i*.
+        """
+        key = (type(preview_time_s), preview_time_s, preview_count, samples)
+        cached = self._offsets.get(key)
+        if cached is None:
+            cached = preview_time_s * (np.arange(1, preview_count * samples + 1, dtype=float) / samples)
+            cached.setflags(write=False)
+            self._offsets[key] = cached
+        return cached

@@ -43,6 +43,7 @@ from avoidman_ros.core.planner import (
     build_amsip_evaluator,
 )
 from avoidman_ros.core.potential import FirasPotential, LinkClearances
+from avoidman_ros.core.reachability import compute_path_samples_per_preview
 from avoidman_ros.core.robot import Robot, TaskKind
 from avoidman_ros.core.scenario import Scenario
 from avoidman_ros.core.simulator import KinematicSimulator, StepResult
@@ -68,6 +69,7 @@ def build_controller_parameters(scenario: Scenario, mode: str) -> ControllerPara
         potential_gain=scenario.potential.gain,
         influence_distance_m=scenario.potential.influence_distance_m,
         prediction_difference_steps=settings.prediction_difference_steps,
+        prediction_form=settings.prediction_form,
     )
 
 
@@ -98,15 +100,28 @@ def build_planner(scenario: Scenario, robot: Robot, mode: str, seed: int) -> Ima
         preview_time_s=settings.preview_time_s,
         seed=seed + planner.seed_offset,
         generations_per_period=planner.generations_per_period,
+        branch_policy=planner.branch_policy,
+        transition_clearance_m=planner.transition_clearance_m,
+        transition_step_s=planner.transition_step_s,
+        # The DP's joint test: the gap the mode's K_v closes in t̂ to within a niche (core/reachability.py).
+        redundancy_gain_per_s=settings.kv,
     )
 
 
 def compute_offline_path(scenario: Scenario, robot: Robot) -> PlannedPath:
     """Path planning baseline (p = ∞): whole trajectory and world known before the start."""
-    planner = PathPlanner(robot, parametrization=scenario.build_redundancy(robot), firas=build_firas(scenario))
+    planner = PathPlanner(
+        robot,
+        parametrization=scenario.build_redundancy(robot),
+        firas=build_firas(scenario),
+        branch_policy=scenario.planner.branch_policy,
+        transition_clearance_m=scenario.planner.transition_clearance_m,
+    )
     times = planner.compute_sample_times(0.0, scenario.simulation.duration_s)
     targets = [encoding.round_trip_target(scenario.trajectory.compute_target(float(t))) for t in times]
-    return planner.compute_path(times, targets, scenario.world.compute_obstacles, scenario.initial_q_rad)
+    return planner.compute_path(
+        times, targets, scenario.world.compute_obstacles, scenario.initial_q_rad, scenario.trajectory.compute_target
+    )
 
 
 def round_trip_measurement(measurement: Measurement, received_obstacles: tuple | None = None) -> Measurement:
@@ -120,12 +135,20 @@ def round_trip_measurement(measurement: Measurement, received_obstacles: tuple |
     if received_obstacles is None:
         received_obstacles = tuple([encoding.round_trip_primitive(p) for p in measurement.seen_obstacles])
     round_trip_target = encoding.round_trip_target
+    future_targets = [None if t is None else round_trip_target(t) for t in measurement.future_targets]
+    path_targets = measurement.path_targets
+    if path_targets is not None:
+        # The future targets are every M-th path sample: the same round-tripped objects.
+        samples = measurement.path_samples_per_preview
+        path_targets = [None if t is None else round_trip_target(t) for t in path_targets]
+        future_targets = path_targets[samples - 1 :: samples]
     return Measurement(
         time_s=measurement.time_s,
         future_times_s=measurement.future_times_s,
-        future_targets=[None if t is None else round_trip_target(t) for t in measurement.future_targets],
+        future_targets=future_targets,
         seen_obstacles=received_obstacles,
         seen_obstacle_ids=measurement.seen_obstacle_ids,
+        path_targets=path_targets,
     )
 
 
@@ -160,8 +183,9 @@ class TruthMonitor:
     def compute_sample_and_clearances(self, step: StepResult) -> tuple[StepSample, LinkClearances]:
         """The sample of the arm after ``step`` and the AMSIP evaluation's link clearances.
 
-        The clearances are those of the intermediate links 1..n−1 (capsules of the robot's link
-        radius) to ``world.compute_obstacles(step.time_s)``, (1, n−1, K) m: exactly what the
+        The clearances are those of the robot's checked links (links 1..n−1 and link n short of
+        its tip allowance, capsules of the robot's link radius) to
+        ``world.compute_obstacles(step.time_s)``, (1, L, K) m: exactly what the
         simulator's collision check computes for the same state, so the simulation stage
         records its collisions from them instead of computing them a second time.
         """
@@ -242,14 +266,24 @@ class MeasurementStage:
         camera: The camera window (fresh memory, noise seeded with the run seed).
         preview_time_s: t̂ of the mode.
         preview_count: p of the mode.
+        path_samples_per_preview: M, the hand-path samples per preview interval the on-line
+            planner checks its transitions along (1 in modes without it).
     """
 
-    def __init__(self, scenario: Scenario, robot: Robot, parameters: ControllerParameters, seed: int) -> None:
+    def __init__(
+        self, scenario: Scenario, robot: Robot, parameters: ControllerParameters, seed: int, mode: str | None = None
+    ) -> None:
         self._scenario = scenario
         self._robot = robot
+        mode_has_planner = mode in PLANNER_MODES
         self.camera: CameraWindow = scenario.build_camera(seed)
         self.preview_time_s: float = parameters.preview_time_s
         self.preview_count: int = parameters.preview_count
+        #: M path samples per preview interval (core/reachability.py), 1 without an on-line planner.
+        self.path_samples_per_preview: int = (
+            compute_path_samples_per_preview(parameters.preview_time_s, scenario.planner.transition_step_s)
+            if mode_has_planner else 1
+        )
         # The last seen obstacles and their round trips. The camera reports the same primitive
         # objects step after step (static obstacles, remembered poses), and primitives are
         # immutable, so an object's round trip is reused while it is the same object; holding
@@ -261,7 +295,8 @@ class MeasurementStage:
         """The measurement at t as the planner node receives it."""
         position, _ = self._robot.compute_hand_pose(q)
         measurement = self.camera.compute_measurement(
-            time_s, position, self._scenario.trajectory, self._scenario.world, self.preview_time_s, self.preview_count
+            time_s, position, self._scenario.trajectory, self._scenario.world, self.preview_time_s, self.preview_count,
+            self.path_samples_per_preview,
         )
         return round_trip_measurement(measurement, self._received_obstacles(measurement.seen_obstacles))
 
@@ -292,7 +327,9 @@ class PlanningStage:
         """The plan at t."""
         if self.planner is None:
             return None
-        return self.planner.compute_plan(time_s, q, measurement.future_targets, measurement.seen_obstacles)
+        return self.planner.compute_plan(
+            time_s, q, measurement.future_targets, measurement.seen_obstacles, measurement.path_targets
+        )
 
 
 class ControlStage:
@@ -366,7 +403,7 @@ class SimulationStage:
         self.simulator.reset(np.array(scenario.initial_q_rad, dtype=float))
         self.monitor: TruthMonitor = TruthMonitor(scenario, robot)
         self.step_count: int = int(round(scenario.simulation.duration_s / scenario.simulation.step_s))
-        # The monitor evaluates links 1..n−1 with the robot's link radius against the same world.
+        # The monitor evaluates the robot's checked links with its link radius against the same world.
         self._shares_contacts: bool = (
             self.simulator.world is scenario.world and self.simulator.link_radius_m == robot.link_radius_m
         )
@@ -452,7 +489,7 @@ def build_stages(scenario: Scenario, mode: str, seed: int = 0) -> EpisodeStages:
     return EpisodeStages(
         robot=robot,
         parameters=parameters,
-        measuring=MeasurementStage(scenario, robot, parameters, seed),
+        measuring=MeasurementStage(scenario, robot, parameters, seed, mode),
         planning=PlanningStage(scenario, robot, mode, seed),
         control=ControlStage(scenario, robot, mode, parameters),
         simulation=SimulationStage(scenario, robot),

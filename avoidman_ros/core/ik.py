@@ -412,6 +412,15 @@ class RedundancyParametrization(abc.ABC):
             bool(solution.reachable[0]),
         )
 
+    @property
+    def parameter_joint_indices(self) -> Optional[Tuple[int, ...]]:
+        """The joints whose angles are the parameters (0-based), or None if the parameters are not joints.
+
+        A motion between two configurations then moves those parameters by the joints' own
+        (unwrapped) difference, the way the arm travels (core/reachability.py).
+        """
+        return None
+
     def sample_parameters(
         self, rng: np.random.Generator, count: int
     ) -> Tuple[np.ndarray, np.ndarray]:
@@ -554,6 +563,11 @@ class PlanarRedundancy(RedundancyParametrization):
 
     link_lengths_m: np.ndarray
     reach_tolerance: float
+
+    @property
+    def parameter_joint_indices(self) -> Tuple[int, ...]:
+        """The parameters are joints 1..n−2 (indices 0..n−3)."""
+        return tuple(range(self.nq - 2))
 
     def __init__(
         self,

@@ -36,8 +36,10 @@ SUMMARY_KEYS = (
 #: Layout of one ``/avoidman/metrics`` row (std_msgs/Float64MultiArray), the per-step record bags keep.
 METRICS_LABEL = (
     "time_s,amsip,manipulability,tracking_error_m,approach_error_rad,joint_limit_hits,speed_limit_hits,"
-    "clearance_link1_m..clearance_link(n-1)_m"
+    "clearance_link1_m..clearance_linkL_m"
 )
+# The per-link clearances are those of the robot's checked links 1..L (Robot.checked_link_indices):
+# L = n (link n short of its tip allowance), or n − 1 when the allowance covers link n.
 #: Columns before the per-link clearances in a metrics row.
 METRICS_FIXED_COLUMNS = 7
 
@@ -50,7 +52,8 @@ class StepSample:
         time_s: Sim time after the step.
         amsip: S of the actual configuration against the true obstacles present.
         manipulability: Yoshikawa w of the actual configuration.
-        link_clearances_m: Min clearance of each intermediate link to the true obstacles, (n−1,).
+        link_clearances_m: Min clearance of each checked link (1..n−1 and, short of its tip
+            allowance, n) to the true obstacles, (L,).
         tracking_error_m: |r_d(t) − r(t)| of the hand position.
         approach_error_rad: Angle between desired and actual approach (0 for planar arms).
         collided_links: 1-based links in contact at this step.

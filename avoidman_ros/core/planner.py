@@ -11,9 +11,10 @@ among those a *reachable* sequence (000 §II, Fig. 2). This module provides:
   (Pétrowski 1996) so that several peaks survive (the AMSIP landscape is multi-peaked, 000 Fig. 9).
 * :func:`compute_reachable_sequence`: dynamic programming over layered candidate nodes with the
   joint-speed reachability constraint, the collision (S < 0) exclusion (000 §II) and, lazily,
-  a transition test on the edges: :func:`compute_transition_clearances` rejects an edge whose
-  joint-space motion brings an intermediate link into contact, so consecutive configurations
-  are connected by a motion the arm can get through, not only fast enough.
+  a transition test on the edges: :class:`~avoidman_ros.core.reachability.HandPathMotion`
+  rejects an edge whose motion with the hand on the path is IK-infeasible, too fast between
+  samples or in contact, so consecutive configurations are connected by the motion the arm
+  makes, not only fast enough (000 §II, Fig. 2).
 * :class:`ImaginaryManipulatorPlanner`: one GA population per future index i, fitness = AMSIP of
   the closed-form IK configuration (core/ik.py), all populations evaluated in one batch.
 * :class:`PathPlanner`: the offline p = ∞ baseline (000 §VI–VII-B): dense candidates at every
@@ -29,7 +30,6 @@ import ctypes
 import dataclasses
 import functools
 import itertools
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -40,9 +40,8 @@ from numba.np.random._constants import wi_double as _ZIGGURAT_W
 from numba.np.random._constants import ziggurat_nor_inv_r as _ZIGGURAT_INVERSE_R
 from numba.np.random._constants import ziggurat_nor_r as _ZIGGURAT_R
 
-from avoidman_ros.core import kinematics, segment_kernels
 from avoidman_ros.core.amsip import AmsipEvaluator
-from avoidman_ros.core.compiled import kernel, kernel_calling
+from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import Primitive
 from avoidman_ros.core.ik import (
     IKSolution,
@@ -51,14 +50,21 @@ from avoidman_ros.core.ik import (
     _any_outside,
     make_redundancy_parametrization,
 )
-from avoidman_ros.core.kinematics import _compute_chain
+from avoidman_ros.core.reachability import (
+    BRANCH_POLICIES,
+    HandPathMotion,
+    MotionSettings,
+    compute_path_samples_per_preview,
+    compute_reachable_step_rad,
+    interpolate_path,
+    sample_path,
+)
 from avoidman_ros.core.potential import (
     FirasPotential,
     JointLimitBarrier,
     ObstaclePotential,
 )
 from avoidman_ros.core.robot import HandTarget, Robot, TaskKind
-from avoidman_ros.core.segment_kernels import _beyond_cutoff, _pair_distance
 
 #: Fitness function of the GA: (parameters (P, d), branches (P,)) -> (fitness (P,), feasible (P,))
 #: or (fitness, feasible, configurations (P, n), amsip (P,)) to attach payloads to the peaks.
@@ -1422,7 +1428,7 @@ def compute_reachable_sequence(
     level i−1 if every joint moves by at most its step bound, :math:`|q_{b,j} - q_{a,j}| \\le
     \\Delta_{i,j}` (the actual joint values: the arm must really travel that far), and, with a
     ``transition_check``, if that check passes the edge (e.g. the motion between the two
-    configurations does not collide, :func:`compute_transition_clearances`), and, with branch
+    configurations does not collide, :class:`~avoidman_ros.core.reachability.HandPathMotion`), and, with branch
     labels, if both lie on the same IK branch. Nodes whose score is
     below ``minimum_score`` (S < 0 is a collision, 000 §II) or not finite are excluded. Among the
     sequences that reach the deepest level, the one of highest total score wins; so a sequence
@@ -1737,9 +1743,12 @@ def build_amsip_evaluator(
     joint_limit_barrier: JointLimitBarrier | None = None,
     link_weights: np.ndarray | None = None,
 ) -> AmsipEvaluator:
-    """AMSIP evaluator whose potential spaces surround the given obstacles (intermediate links 1..n−1)."""
-    radius = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
-    potential = ObstaclePotential(tuple(obstacles), firas, radius, range(1, robot.nq))
+    """AMSIP evaluator whose potential spaces surround the given obstacles.
+
+    The potential acts on the links the robot checks (:meth:`ObstaclePotential.for_robot`: links
+    1..n−1 and link n short of the tip allowance), per object of the obstacles.
+    """
+    potential = ObstaclePotential.for_robot(robot, tuple(obstacles), firas, link_radius_m)
     return AmsipEvaluator(robot, potential, joint_limit_barrier, link_weights)
 
 
@@ -1810,173 +1819,6 @@ def _evaluate_feasible(
     return amsip
 
 
-def compute_transition_clearances(
-    robot: Robot,
-    evaluator: AmsipEvaluator,
-    starts: np.ndarray,
-    ends: np.ndarray,
-    sample_count: int,
-    chunk_size: int = 8192,
-    exact_below_m: float = math.inf,
-) -> np.ndarray:
-    """Smallest clearance along straight joint-space transitions, sampled at interior points.
-
-    The transition from configuration a to b is the segment :math:`q(s) = a + s (b - a)` sampled
-    at :math:`s = k / (M + 1)`, k = 1..M (the end points are the DP nodes, scored on their own).
-    All edges × samples go through one batched FK + :meth:`ObstaclePotential.compute_clearances`
-    of the evaluator (its obstacles, link radius and links: the intermediate links 1..n−1).
-
-    What the segment stands for. The controllers keep the hand on :math:`r_d(t)` and steer only
-    the redundancy joints, so the arm does not follow this segment: at interior samples the hand
-    of q(s) is off the path (the FK image of interpolated joints, not an interpolated target).
-    For links 1..j moved by the redundancy joints alone the segment is the right proxy of the
-    sweep (those joints are driven towards :math:`q_d` along nearly straight lines); the distal
-    intermediate links follow the hand, and for them it is a proxy that holds only while both ends
-    lie on the same IK branch. Across a branch change it is wrong: the segment flips the last
-    joints (e.g. :math:`q_n` through 0 on the planar arm) with the hand swung off the path, which
-    an arm tracking the hand cannot do away from the singular configuration joining the branches.
-    Measured on planar_af (t = 13.8 s): such a segment from the arm (branch 1) to a q_d on branch 0
-    clears the object by 0.18 m (64 samples), while moving the redundancy joints to that q_d on
-    the arm's own branch with the hand on the path puts link 3 0.50 m deep in the object. Hence
-    the on-line planner's default ``allow_branch_changes=False``. The hand link n is not checked
-    (it touches the working surface by design). Interpolating the redundancy parameters and the
-    target and solving the IK at each sample (hand on the path) is the closer model within a
-    branch, but it is undefined where the IK has no solution; tried on planar_af it did not
-    do better than this segment, so it is not used. Sampling is a necessary condition only: an
-    obstacle thinner than the sweep between two samples (about
-    :math:`\\max_j |\\Delta q_j| / (M + 1)` of joint motion) can be missed.
-
-    Args:
-        robot: The manipulator.
-        evaluator: AMSIP evaluator whose obstacle potential defines obstacles, radius and links.
-        starts: ``(E, n)`` start configurations a, rad.
-        ends: ``(E, n)`` end configurations b, rad.
-        sample_count: M ≥ 0 interior samples per edge (0: no samples, +inf returned).
-        chunk_size: Unused (the compiled path needs no FK batch); kept for callers.
-        exact_below_m: Pairs (link, box or cylinder) provably clearer than this (slab bound,
-            :func:`~avoidman_ros.core.segment_kernels.compute_segment_distances`) are skipped:
-            an edge whose smallest clearance exceeds it may get a larger value or +inf, any
-            result at or below it is exact. ``result > t`` is thus the same for every
-            threshold t ≤ ``exact_below_m`` (the DP's edge test); +inf: all exact.
-
-    Returns:
-        ``(E,)`` smallest clearance in m of any checked link at any interior sample (negative =
-        penetration); +inf with no samples or no obstacles.
-    """
-    n = robot.nq
-    starts = np.asarray(starts, dtype=float).reshape(-1, n)
-    ends = np.asarray(ends, dtype=float).reshape(-1, n)
-    if starts.shape != ends.shape:
-        raise ValueError(f"starts {starts.shape} and ends {ends.shape} differ")
-    edge_count = starts.shape[0]
-    result = np.full(edge_count, np.inf)
-    if sample_count < 0:
-        raise ValueError(f"sample_count must be >= 0, got {sample_count}")
-    if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
-        return result
-    fractions = _sample_fractions(sample_count)
-    potential = evaluator.obstacle_potential
-    chain = robot.kinematics
-    obstacle_set = potential.obstacle_set
-    links = potential._checked_links(n)
-    # Bare-segment cutoff: bound > ρ_t + r + margin ⇒ ρ = sd − r > ρ_t despite rounding.
-    cutoff = exact_below_m + potential.link_radius_m + _PRUNE_MARGIN_M
-    # One compiled call: samples, their FK and every (link, primitive) pair, edge by edge (the
-    # chunks of :func:`compute_transition_clearances_reference` only bound its memory).
-    _transition_clearances(
-        np.ascontiguousarray(starts), np.ascontiguousarray(ends), fractions, chain._constant,
-        chain._cosine, chain._sine, chain._hand, chain.axes, links, obstacle_set._packed_kinds,
-        obstacle_set._packed_rows, potential.link_radius_m, cutoff, result,
-    )
-    return result
-
-
-#: Slack of the transition pruning (m): far above the rounding of a clearance, far below any
-#: meaningful one.
-_PRUNE_MARGIN_M = 1e-9
-
-
-@functools.lru_cache(maxsize=16)
-def _sample_fractions(sample_count: int) -> np.ndarray:
-    """Interior sample fractions k / (M + 1), k = 1..M (read-only, shared)."""
-    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
-    fractions.setflags(write=False)
-    return fractions
-
-
-def compute_transition_clearances_reference(
-    robot: Robot,
-    evaluator: AmsipEvaluator,
-    starts: np.ndarray,
-    ends: np.ndarray,
-    sample_count: int,
-    chunk_size: int = 8192,
-) -> np.ndarray:
-    """:func:`compute_transition_clearances` by batched numpy FK and clearance queries (the reference)."""
-    n = robot.nq
-    starts = np.asarray(starts, dtype=float).reshape(-1, n)
-    ends = np.asarray(ends, dtype=float).reshape(-1, n)
-    edge_count = starts.shape[0]
-    result = np.full(edge_count, np.inf)
-    if sample_count == 0 or edge_count == 0 or len(evaluator.obstacle_potential.obstacles) == 0:
-        return result
-    fractions = np.arange(1, sample_count + 1) / (sample_count + 1.0)
-    edges_per_chunk = max(1, chunk_size // sample_count)
-    for first in range(0, edge_count, edges_per_chunk):
-        a, b = starts[first : first + edges_per_chunk], ends[first : first + edges_per_chunk]
-        samples = a[:, None, :] + fractions[None, :, None] * (b - a)[:, None, :]  # (e, M, n)
-        state = robot.compute_chain_state(samples.reshape(-1, n))
-        per_link = evaluator.obstacle_potential.compute_clearances(state).minimum_per_link()  # (e·M, L)
-        result[first : first + a.shape[0]] = per_link.reshape(a.shape[0], -1).min(axis=-1)
-    return result
-
-
-@kernel_calling(kinematics, segment_kernels)
-def _transition_clearances(starts, ends, fractions, constant, cosine, sine, hand, axes, links, kinds, rows,
-                           radius_m, cutoff_m, result):
-    """Smallest capsule clearance over the interior samples of every edge (compiled).
-
-    Sample s of edge e is ``a + f_s (b − a)`` (the reference's operations); its FK is
-    :func:`~avoidman_ros.core.kinematics._compute_chain`, its pairs
-    :func:`~avoidman_ros.core.segment_kernels._pair_distance`; ``result[e]`` is the minimum
-    (NaN if any clearance is NaN, as ``np.min``). Pairs beyond the bare-segment ``cutoff_m``
-    (:func:`~avoidman_ros.core.segment_kernels._beyond_cutoff`) count as +inf.
-    """
-    edge_count, joints = starts.shape
-    sample_count = fractions.shape[0]
-    samples = np.empty((sample_count, joints))
-    origins = np.empty((sample_count, joints, 3))
-    world_axes = np.empty((sample_count, joints, 3))
-    hand_position = np.empty((sample_count, 3))
-    hand_rotation = np.empty((sample_count, 3, 3))
-    scratch = np.empty(25)
-    for e in range(edge_count):
-        for s in range(sample_count):
-            for j in range(joints):
-                samples[s, j] = starts[e, j] + fractions[s] * (ends[e, j] - starts[e, j])
-        _compute_chain(samples, constant, cosine, sine, hand, axes, origins, world_axes, hand_position, hand_rotation)
-        lowest = np.inf
-        for k in range(kinds.shape[0]):
-            kind = kinds[k]
-            row = rows[k]  # once per primitive: a view per pair costs a reference count update
-            for s in range(sample_count):
-                for l in range(links.shape[0]):
-                    link = links[l]
-                    sx, sy, sz = origins[s, link - 1, 0], origins[s, link - 1, 1], origins[s, link - 1, 2]
-                    if link < joints:
-                        ex, ey, ez = origins[s, link, 0], origins[s, link, 1], origins[s, link, 2]
-                    else:
-                        ex, ey, ez = hand_position[s, 0], hand_position[s, 1], hand_position[s, 2]
-                    dx, dy, dz = ex - sx, ey - sy, ez - sz
-                    if _beyond_cutoff(sx, sy, sz, dx, dy, dz, kind, row, cutoff_m):
-                        continue
-                    sd = _pair_distance(sx, sy, sz, dx, dy, dz, kind, row, scratch)[0]
-                    rho = sd - radius_m
-                    if (rho < lowest or math.isnan(rho)) and not math.isnan(lowest):
-                        lowest = rho
-        result[e] = lowest
-
-
 # ==============================================================================================
 # On-line planner: imaginary manipulators (000 §VI, 001 §3)
 # ==============================================================================================
@@ -1994,14 +1836,14 @@ class RedundancyPlanner(abc.ABC):
         link_weights: Optional AMSI weights a_i, (n−1,).
         speed_margin: Fraction of the joint speed limits the reachability test allows (≤ 1 keeps
             headroom for the tracking feedback).
-        transition_samples: Interior samples M of the straight joint-space transition between
-            consecutive sequence elements; an edge is rejected if a sample has an intermediate
-            link within ``transition_clearance_m`` of an obstacle (0: no transition check, the
-            speed test alone). See :func:`compute_transition_clearances`.
-        transition_clearance_m: An edge passes if all its samples clear the obstacles by more
-            than this, m (0: no contact).
+        branch_policy: ``"fixed"`` (stay on the initial IK branch) or ``"free"``
+            (core/reachability.py).
+        check_transitions: Whether each DP edge is checked along the motion the arm makes
+            (:class:`~avoidman_ros.core.reachability.HandPathMotion`); False: the speed test alone.
+        transition_clearance_m: Clearance every checked link must exceed along a transition, m.
         max_transition_checks: Edge checks allowed per DP (None: unlimited), see
             :func:`compute_reachable_sequence`.
+        motion: The transition check.
     """
 
     robot: Robot
@@ -2011,9 +1853,11 @@ class RedundancyPlanner(abc.ABC):
     joint_limit_barrier: JointLimitBarrier | None
     link_weights: np.ndarray | None
     speed_margin: float
-    transition_samples: int
+    branch_policy: str
+    check_transitions: bool
     transition_clearance_m: float
     max_transition_checks: int | None
+    motion: HandPathMotion
 
     def __init__(
         self,
@@ -2024,7 +1868,8 @@ class RedundancyPlanner(abc.ABC):
         joint_limit_barrier: JointLimitBarrier | None,
         link_weights: np.ndarray | None,
         speed_margin: float,
-        transition_samples: int = 0,
+        branch_policy: str = "fixed",
+        check_transitions: bool = True,
         transition_clearance_m: float = 0.0,
         max_transition_checks: int | None = None,
     ) -> None:
@@ -2039,15 +1884,25 @@ class RedundancyPlanner(abc.ABC):
         if not speed_margin > 0.0:
             raise ValueError(f"speed_margin must be > 0, got {speed_margin}")
         self.speed_margin = float(speed_margin)
-        if int(transition_samples) != transition_samples or transition_samples < 0:
-            raise ValueError(f"transition_samples must be an integer >= 0, got {transition_samples}")
-        self.transition_samples = int(transition_samples)
+        if branch_policy not in BRANCH_POLICIES:
+            raise ValueError(f"branch_policy must be one of {', '.join(BRANCH_POLICIES)}, got {branch_policy!r}")
+        self.branch_policy = branch_policy
+        self.check_transitions = bool(check_transitions)
         if not np.isfinite(transition_clearance_m):
             raise ValueError(f"transition_clearance_m must be finite, got {transition_clearance_m}")
         self.transition_clearance_m = float(transition_clearance_m)
         if max_transition_checks is not None and max_transition_checks < 1:
             raise ValueError(f"max_transition_checks must be >= 1 or None, got {max_transition_checks}")
         self.max_transition_checks = None if max_transition_checks is None else int(max_transition_checks)
+        self.motion = HandPathMotion(
+            robot,
+            self.parametrization,
+            MotionSettings(
+                clearance_m=self.transition_clearance_m,
+                speed_limits_rad_s=self.speed_margin * robot.velocity_limits_rad_s,
+                branch_policy=branch_policy,
+            ),
+        )
         self._evaluators = _EvaluatorCache(self._build_evaluator)
 
     def _build_evaluator(self, obstacles: tuple[Primitive, ...]) -> AmsipEvaluator:
@@ -2060,39 +1915,37 @@ class RedundancyPlanner(abc.ABC):
         return self._evaluators.get(obstacles)
 
     def make_transition_check(
-        self, evaluators: AmsipEvaluator | Callable[[int], AmsipEvaluator]
+        self,
+        evaluators: AmsipEvaluator | Callable[[int], AmsipEvaluator],
+        interior_path: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+        intervals_s: np.ndarray,
     ) -> TransitionCheck | None:
         """The DP edge test of :func:`compute_reachable_sequence`, or None when disabled.
 
         Args:
             evaluators: The evaluator of the obstacles (all levels), or ``level -> evaluator``.
+            interior_path: ``levels (E,) -> (positions, approaches)``, each ``(E, c, 3)``: the
+                hand path strictly between the times of each edge's two ends
+                (core/reachability.py).
+            intervals_s: ``(L,)`` time of an edge into each level, s.
 
         Returns:
-            ``(levels, starts, ends) -> passable``: True where every interior sample clears the
-            obstacles by more than :attr:`transition_clearance_m`; None if
-            :attr:`transition_samples` is 0 or there are no obstacles.
+            ``(levels, starts, ends) -> passable``: :meth:`HandPathMotion.check`; None if
+            :attr:`check_transitions` is False.
         """
-        if self.transition_samples == 0:
+        if not self.check_transitions:
             return None
-        if not callable(evaluators) and len(evaluators.obstacle_potential.obstacles) == 0:
-            return None  # nothing to hit
 
         def check(levels: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-            if not callable(evaluators):
-                # Only ``> threshold`` matters: pairs provably beyond it are skipped.
-                clearances = compute_transition_clearances(
-                    self.robot, evaluators, starts, ends, self.transition_samples,
-                    exact_below_m=self.transition_clearance_m,
-                )
-                return clearances > self.transition_clearance_m
+            intervals = np.asarray(intervals_s, dtype=float)[levels]
+            if not callable(evaluators):  # one obstacle set: all edges in one call
+                return self.motion.check(evaluators, starts, ends, *interior_path(levels), intervals)
             passable = np.zeros(levels.size, dtype=bool)
-            for level in np.unique(levels):  # one evaluator (obstacle set) per level
+            for level in np.unique(levels).tolist():  # one evaluator (obstacle set) per level
                 rows = np.flatnonzero(levels == level)
-                clearances = compute_transition_clearances(
-                    self.robot, evaluators(int(level)), starts[rows], ends[rows], self.transition_samples,
-                    exact_below_m=self.transition_clearance_m,
+                passable[rows] = self.motion.check(
+                    evaluators(level), starts[rows], ends[rows], *interior_path(levels[rows]), intervals[rows]
                 )
-                passable[rows] = clearances > self.transition_clearance_m
             return passable
 
         return check
@@ -2144,28 +1997,24 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
     peak even when every peak is farther than the joints can move in :math:`\\hat t`.
 
     Then the DP of :func:`compute_reachable_sequence` picks, from the root (the current q at t),
-    the collision-free sequence reachable within the joint speed limits over :math:`\\hat t` with
-    the best total AMSIP among those reaching the deepest i; an invisible target ends the sequence.
-    Reachable means the arm can get through (000 §II: "how to connect in all time all optimal
-    solutions"), not only that the joints are fast enough: with ``transition_samples`` > 0 an edge
-    a → b (a the current q for i = 1) is also rejected if its straight joint-space motion brings an
-    intermediate link into contact with the seen obstacles (:func:`compute_transition_clearances`,
-    which also says what that segment stands for). Over :math:`\\hat t` = 5 s the speed test alone
-    (:math:`|\\Delta q_j| \\le v_{max,j}\\hat t` = 5 rad on planar_af) hardly constrains anything,
-    and consecutive :math:`q_d` could sit in families that only connect through the object. The
-    edge checks are lazy (only the edges of the best sequences are checked), so their cost stays
-    a few FK batches per period.
+    the collision-free sequence reachable within :math:`\\hat t` with the best total AMSIP among
+    those reaching the deepest i; an invisible target ends the sequence, and a sequence through a
+    peak that leads only into collisions later is not chosen (000 §II, Fig. 2). Reachable means the
+    arm can make each transition by the motion it really makes (core/reachability.py): every joint
+    within the gap the redundancy controller closes in :math:`\\hat t`
+    (:func:`~avoidman_ros.core.reachability.compute_reachable_step_rad` of K_v, the speed limits
+    and the niche radius; the speed limits alone, :math:`v_{max}\\hat t`, without K_v), and, with
+    ``check_transitions``, the motion with the hand on the camera's path samples and the
+    redundancy parameters moving linearly is IK-feasible, within the joint speeds between samples
+    and collision-free against the seen obstacles
+    (:class:`~avoidman_ros.core.reachability.HandPathMotion`). The edge checks are lazy (only the
+    edges of the best sequences are checked).
 
-    IK branches (``allow_branch_changes``, default False): an edge must join configurations of
-    the same IK branch. The controllers steer only the redundancy joints (l is restricted to
-    them) with the hand on the path, so the arm changes branch only by passing the singular
-    configuration that joins two branches (planar: :math:`q_n = 0`, links n−1 and n stretched),
-    which they never aim for; a :math:`q_d` on another branch is then reached at its redundancy
-    parameters but on the arm's branch, a different configuration (on planar_af one deep in the
-    object: the collision of multi-preview at t ≈ 15–17 s). With the rule the plan is one the
-    arm can track, at the price of never planning a branch change (planar_af: the offline path
-    changes to branch 0 at t ≈ 16 s, through q4 ≈ −11°, into a family with ample clearance under
-    the pocket ceiling; the branch-1 family left to the on-line planner is a narrow passage there).
+    IK branches (``branch_policy``): ``"fixed"`` (default) keeps every individual and every edge
+    on the arm's initial branch (the GA breeds that branch only, so no individual is one the DP
+    could never use); ``"free"`` breeds all branches and lets an edge cross the boundary between
+    two only where the motion passes it continuously (the two branch solutions meet) and
+    collision-free.
 
     DP nodes (``sequence_nodes``): ``"peaks"`` uses the niche winners only (the literal reading of
     000 Fig. 2) plus the evaluated current-arm individuals; ``"population"`` (default) uses every
@@ -2184,7 +2033,9 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         inject_current_into_all: Inject the current parameters into every population, not only 1.
         local_sample_count: Neighbours of the current parameters injected with them.
         local_sample_scale: Standard deviation of those neighbours, parameter units.
-        allow_branch_changes: Whether an edge may join different IK branches.
+        redundancy_gain_per_s: K_v of the controller the plan is for, 1/s (None: speed limits only).
+        reach_tolerance_rad: Remaining gap at which a transition counts as made, rad.
+        transition_step_s: Spacing of the chord samples used where no path samples are given, s.
         rng: The planner's random generator (shared by the populations).
         last_sequence: The :class:`ReachableSequence` of the last :meth:`compute_plan` (with its
             transition-check counts), None before the first.
@@ -2199,7 +2050,9 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
     inject_current_into_all: bool
     local_sample_count: int
     local_sample_scale: float
-    allow_branch_changes: bool
+    redundancy_gain_per_s: float | None
+    reach_tolerance_rad: float
+    transition_step_s: float
     rng: np.random.Generator
     last_sequence: ReachableSequence | None
 
@@ -2222,10 +2075,13 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         inject_current_into_all: bool = True,
         local_sample_count: int = 4,
         local_sample_scale: float | None = None,
-        transition_samples: int = 8,
+        check_transitions: bool = True,
         transition_clearance_m: float = 0.0,
         max_transition_checks: int | None = 64,
-        allow_branch_changes: bool = False,
+        branch_policy: str = "fixed",
+        redundancy_gain_per_s: float | None = None,
+        reach_tolerance_rad: float | None = None,
+        transition_step_s: float = 0.5,
     ) -> None:
         """Build the planner.
 
@@ -2249,13 +2105,18 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             local_sample_count: Neighbours of the current parameters injected with them (≥ 0).
             local_sample_scale: Their standard deviation in parameter units; default half the
                 smallest joint move allowed in :math:`\\hat t` (min v_max · t̂ · margin / 2).
-            transition_samples: Interior samples of each DP edge's straight joint-space motion
-                (0 disables the transition check: the speed test alone, as before).
+            check_transitions: Check each DP edge along the motion the arm makes (False: the
+                speed test alone).
             transition_clearance_m: Clearance an edge's samples must exceed, m.
             max_transition_checks: Edge checks per period (None: unlimited); bounds the cost
                 when many edges fail (the arm boxed in).
-            allow_branch_changes: Let consecutive sequence elements lie on different IK branches
-                (False: an edge must keep the branch, see the class docstring).
+            branch_policy: ``"fixed"`` or ``"free"``, see the class docstring.
+            redundancy_gain_per_s: K_v of the controller (None: the joint test allows the speed
+                limits' :math:`v_{max}\\hat t`).
+            reach_tolerance_rad: Remaining gap at which a transition counts as made, rad;
+                default the GA's niche radius (closer configurations share a peak).
+            transition_step_s: Spacing of the chord samples between targets where
+                :meth:`compute_plan` gets no path samples, s.
         """
         super().__init__(
             robot,
@@ -2265,11 +2126,11 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             joint_limit_barrier,
             link_weights,
             speed_margin,
-            transition_samples,
+            branch_policy,
+            check_transitions,
             transition_clearance_m,
             max_transition_checks,
         )
-        self.allow_branch_changes = bool(allow_branch_changes)
         if preview_count < 1:
             raise ValueError(f"preview_count must be >= 1, got {preview_count}")
         if not preview_time_s > 0.0:
@@ -2294,13 +2155,28 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         if not local_sample_scale >= 0.0:
             raise ValueError(f"local_sample_scale must be >= 0, got {local_sample_scale}")
         self.local_sample_scale = float(local_sample_scale)
+        if redundancy_gain_per_s is not None and not redundancy_gain_per_s >= 0.0:
+            raise ValueError(f"redundancy_gain_per_s must be >= 0 or None, got {redundancy_gain_per_s}")
+        self.redundancy_gain_per_s = None if redundancy_gain_per_s is None else float(redundancy_gain_per_s)
+        reach_tolerance_rad = self.settings.niche_radius if reach_tolerance_rad is None else reach_tolerance_rad
+        if not reach_tolerance_rad > 0.0:
+            raise ValueError(f"reach_tolerance_rad must be > 0, got {reach_tolerance_rad}")
+        self.reach_tolerance_rad = float(reach_tolerance_rad)
+        if not transition_step_s > 0.0:
+            raise ValueError(f"transition_step_s must be > 0, got {transition_step_s}")
+        self.transition_step_s = float(transition_step_s)
         self.rng = np.random.default_rng(seed)
         self.last_sequence = None
+        # With the fixed policy the GA breeds one branch (its label 0), the arm's initial one,
+        # known at the first plan; ``_branch_of_label`` maps GA labels to IK branches.
+        fixed = self.branch_policy == "fixed"
+        self._branch_of_label: np.ndarray = np.arange(self.parametrization.branch_count)
+        self._branch_known: bool = not fixed
         self.populations = [
             OneStepGeneticAlgorithm.from_settings(
                 self.parametrization.parameter_lower,
                 self.parametrization.parameter_upper,
-                self.parametrization.branch_count,
+                1 if fixed else self.parametrization.branch_count,
                 self.settings,
                 periodic_parameters,
                 self.rng,
@@ -2318,6 +2194,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
         q_current: np.ndarray,
         future_targets: Sequence[HandTarget | None],
         seen_obstacles: Sequence[Primitive],
+        path_targets: Sequence[HandTarget | None] | None = None,
     ) -> PlannerOutput:
         """One control period of the planner.
 
@@ -2326,6 +2203,9 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             q_current: ``(n,)`` measured joint angles, rad.
             future_targets: p targets :math:`r_d(t_i^*)`, None where outside the camera window.
             seen_obstacles: Every primitive seen so far (what the camera has not seen is unused).
+            path_targets: The camera's hand-path samples at :math:`t + j\\hat t/M`, j = 1..pM
+                (:class:`~avoidman_ros.core.camera.Measurement`), along which the transitions are
+                checked; None: chords between the targets, sampled every ``transition_step_s``.
 
         Returns:
             The :class:`PlannerOutput`.
@@ -2341,9 +2221,12 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
 
         # The arm's own parameters (first row) and neighbours, evaluated in the first generation.
         injected: dict[int, np.ndarray] = {}
-        current_branch = np.zeros(1, dtype=int)
+        current_parameters, current_branch = self.parametrization.compute_parameters(q_current[None])
+        fixed = self.branch_policy == "fixed"
+        if not self._branch_known:  # the fixed policy's branch: the arm's at the first plan
+            self._branch_of_label = current_branch.astype(np.int64).copy()
+            self._branch_known = True
         if visible:
-            current_parameters, current_branch = self.parametrization.compute_parameters(q_current[None])
             receivers = visible if self.inject_current_into_all else [i for i in visible if i == 0]
             count, d = self.local_sample_count, current_parameters.shape[1]
             # One normal() call for all receivers draws the same numbers as one per receiver, in
@@ -2352,7 +2235,8 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             injections = np.empty((len(receivers), count + 1, d))
             injections[:, 0] = current_parameters
             np.add(current_parameters, noise, out=injections[:, 1:])  # no temporary
-            injected_branches = current_branch.repeat(count + 1)
+            # GA labels: the fixed policy's one label is 0 (the arm's parameters on that branch).
+            injected_branches = (np.zeros_like(current_branch) if fixed else current_branch).repeat(count + 1)
             for k, i in enumerate(receivers):
                 injected[i] = self.populations[i].inject(injections[k], injected_branches)
 
@@ -2380,11 +2264,14 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             node_configurations, node_scores, node_labels, level_bounds = self._gather_nodes(
                 visible, targets, counts, q_current, evaluator, injected, peaks, depth_visible
             )
+        if fixed and int(self._branch_of_label[0]) != 0:
+            peaks = [[dataclasses.replace(peak, branch=int(self._branch_of_label[0])) for peak in level] for level in peaks]
         # The IK branch of each node is the one its individual was solved on (no re-derivation).
-        use_labels = not self.allow_branch_changes
+        use_labels = fixed
         steps = np.empty((depth_visible, n))
-        steps[:] = self.compute_max_joint_steps(self.preview_time_s)
+        steps[:] = self.compute_reachable_steps()
         bounds = level_bounds.tolist()
+        interior_positions, interior_approaches = self._interior_path(q_current, future_targets, path_targets, depth_visible)
         sequence = _search_reachable_sequence(
             np.ascontiguousarray(q_current),
             node_configurations,
@@ -2397,7 +2284,11 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             use_labels,
             int(current_branch[0]) if use_labels else 0,
             SEQUENCE_HASH_JOINTS,
-            self.make_transition_check(evaluator),
+            self.make_transition_check(
+                evaluator,
+                lambda levels: (interior_positions[levels], interior_approaches[levels]),
+                np.full(depth_visible, self.preview_time_s),
+            ),
             self.max_transition_checks,
         )
         self.last_sequence = sequence
@@ -2424,6 +2315,40 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             peaks=peaks,
         )
 
+    def compute_reachable_steps(self) -> np.ndarray:
+        """Largest joint moves the DP allows into each level, ``(n,)`` rad (module reachability)."""
+        limits = self.speed_margin * self.robot.velocity_limits_rad_s
+        if self.redundancy_gain_per_s is None:
+            return limits * self.preview_time_s
+        return compute_reachable_step_rad(self.redundancy_gain_per_s, limits, self.preview_time_s, self.reach_tolerance_rad)
+
+    def _interior_path(
+        self,
+        q_current: np.ndarray,
+        future_targets: Sequence[HandTarget | None],
+        path_targets: Sequence[HandTarget | None] | None,
+        depth: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per level i < depth, the hand path strictly between :math:`t_i^*` and :math:`t_{i+1}^*` (t_0^* = t).
+
+        Returns:
+            Positions and approaches, ``(depth, c, 3)`` each (:func:`~avoidman_ros.core.reachability.sample_path`):
+            the camera's path samples, those outside the window on the chord between their known
+            neighbours; without path samples, chords every ``transition_step_s``.
+        """
+        position, rotation = self.robot.compute_hand_pose(q_current)
+        start = HandTarget(position, rotation[:, 2].copy())  # the hand now: the root's target
+        if path_targets is None:
+            interior = compute_path_samples_per_preview(self.preview_time_s, self.transition_step_s) - 1
+            knots: list[HandTarget | None] = [start]
+            for target in future_targets[:depth]:  # the visible prefix: no None
+                knots += [None] * interior + [target]
+        else:
+            samples = len(path_targets) // self.preview_count
+            interior = samples - 1
+            knots = [start, *path_targets[: depth * samples]]
+        return sample_path(knots, interior)
+
     def _evaluate_populations(
         self,
         visible: list[int],
@@ -2439,7 +2364,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             ``visible`` in rows k·P..(k+1)·P−1): fitness = AMSIP where IK-feasible, else 0.
         """
         parameters = np.concatenate([self.populations[i].parameters for i in visible], axis=0)
-        branches = np.concatenate([self.populations[i].branches for i in visible])
+        branches = self._branch_of_label[np.concatenate([self.populations[i].branches for i in visible])]
         # One batched IK + AMSIP call for all visible populations (performance, DESIGN.md).
         solution, amsip = self.compute_candidates(targets, parameters, branches, counts, q_current, evaluator)
         return solution, amsip, np.where(solution.feasible, amsip, 0.0), branches
@@ -2500,7 +2425,7 @@ class ImaginaryManipulatorPlanner(RedundancyPlanner):
             if self.sequence_nodes == "peaks":
                 configurations = configurations + [np.array([peak.configuration for peak in peaks[i]]).reshape(-1, n)]
                 scores = scores + [np.array([peak.amsip for peak in peaks[i]], dtype=float)]
-                node_branch = node_branch + [np.array([peak.branch for peak in peaks[i]], dtype=int)]
+                node_branch = node_branch + [self._branch_of_label[np.array([peak.branch for peak in peaks[i]], dtype=int)]]
             level_configurations.append(np.concatenate(configurations).reshape(-1, n))
             level_scores.append(np.concatenate(scores).astype(float, copy=False))
             level_branches.append(np.concatenate(node_branch).astype(np.int64, copy=False))
@@ -2540,14 +2465,16 @@ class PathPlanner(RedundancyPlanner):
     programming then finds, from the initial configuration, the sequence that reaches the latest
     sample with every joint within its speed limit over each interval and the highest total AMSIP.
 
-    With ``transition_samples`` > 0 the DP also rejects an edge whose straight joint-space motion
-    between consecutive samples brings an intermediate link into contact
-    (:func:`compute_transition_clearances`, obstacles of both sample times), as the on-line
-    planner does. Consecutive samples are only :math:`\\Delta t` apart (|Δq_j| ≤ v_max Δt), so
-    this rarely rejects anything; the checks are lazy (only the edges of the chosen path and its
-    runners-up), so they cost a few DP reruns at most. Branch changes are allowed by default:
-    over a short interval a change of IK branch happens next to the singular configuration that
-    joins the branches (e.g. q_n ≈ 0 for the planar arm), which the arm can pass.
+    With ``check_transitions`` the DP also rejects an edge whose motion with the hand on the
+    trajectory (``transition_samples`` interior samples of each interval, the redundancy
+    parameters moving linearly; core/reachability.py) is IK-infeasible, faster than the joint
+    speed limits between samples or in contact with the obstacles of both sample times, as the
+    on-line planner does; the checks are lazy (only the edges of the chosen path and its
+    runners-up). Branches follow ``branch_policy`` as in the on-line planner: ``"fixed"`` keeps
+    the candidates on the initial configuration's branch (the others could never be used),
+    ``"free"`` lets an interval cross the boundary between two branches only where the motion
+    passes it continuously. The joint test allows the speed limits over each interval: the
+    path-planning controller feeds the planned velocity forward, so it is not limited by K_v.
 
     Limitation: candidates are anchored at ``q_initial`` (IK wrapping, core/ik.py), so a joint
     cannot plan to move more than about π away from its initial value.
@@ -2559,7 +2486,7 @@ class PathPlanner(RedundancyPlanner):
         suppression_cell_rad: Joint-space cell size of the non-max suppression, rad (0: off).
         max_candidates: Cap on the candidates per sample time.
         seed: Seed of the random samples (d > 2).
-        allow_branch_changes: Whether consecutive samples may lie on different IK branches.
+        transition_samples: Interior samples of each interval's motion check.
         last_sequence: The DP result of the last :meth:`compute_path` (check counts), or None.
     """
 
@@ -2569,7 +2496,7 @@ class PathPlanner(RedundancyPlanner):
     suppression_cell_rad: float
     max_candidates: int
     seed: int
-    allow_branch_changes: bool
+    transition_samples: int
     last_sequence: ReachableSequence | None
 
     def __init__(
@@ -2587,10 +2514,11 @@ class PathPlanner(RedundancyPlanner):
         link_weights: np.ndarray | None = None,
         speed_margin: float = 1.0,
         seed: int = 0,
-        transition_samples: int = 8,
+        transition_samples: int = 4,
         transition_clearance_m: float = 0.0,
         max_transition_checks: int | None = None,
-        allow_branch_changes: bool = True,
+        branch_policy: str = "fixed",
+        check_transitions: bool = True,
     ) -> None:
         """Build the offline planner.
 
@@ -2611,11 +2539,11 @@ class PathPlanner(RedundancyPlanner):
             link_weights: Optional AMSI weights.
             speed_margin: Fraction of the speed limits used by the reachability test.
             seed: Seed of the random candidates (d > 2).
-            transition_samples: Interior samples of each edge's joint-space motion (0: no
-                transition check).
+            transition_samples: Interior samples of each interval's motion (≥ 0).
             transition_clearance_m: Clearance those samples must exceed, m.
             max_transition_checks: Budget of edge checks (None: unlimited).
-            allow_branch_changes: Let consecutive samples lie on different IK branches.
+            branch_policy: ``"fixed"`` or ``"free"``, see the class docstring.
+            check_transitions: Check each interval's motion (False: the speed test alone).
         """
         super().__init__(
             robot,
@@ -2625,11 +2553,14 @@ class PathPlanner(RedundancyPlanner):
             joint_limit_barrier,
             link_weights,
             speed_margin,
-            transition_samples,
+            branch_policy,
+            check_transitions,
             transition_clearance_m,
             max_transition_checks,
         )
-        self.allow_branch_changes = bool(allow_branch_changes)
+        if int(transition_samples) != transition_samples or transition_samples < 0:
+            raise ValueError(f"transition_samples must be an integer >= 0, got {transition_samples}")
+        self.transition_samples = int(transition_samples)
         if not sample_interval_s > 0.0:
             raise ValueError(f"sample_interval_s must be > 0, got {sample_interval_s}")
         if max_candidates < 1:
@@ -2710,6 +2641,7 @@ class PathPlanner(RedundancyPlanner):
         targets: Sequence[HandTarget],
         obstacles: ObstacleSchedule,
         q_initial: np.ndarray,
+        target_at: Callable[[float], HandTarget] | None = None,
     ) -> PlannedPath:
         """Plan the whole path offline.
 
@@ -2720,6 +2652,8 @@ class PathPlanner(RedundancyPlanner):
             obstacles: Static primitives, or one tuple per sample time, or a callable
                 ``time_s -> primitives`` (e.g. ``World.compute_obstacles``): all known in advance.
             q_initial: ``(n,)`` initial configuration, rad.
+            target_at: ``time_s -> r_d``, the trajectory between the sample times (the motion
+                checks' samples); None: chords between consecutive targets.
 
         Returns:
             The :class:`PlannedPath`; its valid prefix ends early only if no reachable
@@ -2733,13 +2667,18 @@ class PathPlanner(RedundancyPlanner):
         n = self.robot.nq
         q_initial = np.asarray(q_initial, dtype=float).reshape(n)
         obstacle_sets = self._obstacles_at(obstacles, times)
+        root_branch = int(self.parametrization.compute_parameters(q_initial[None])[1][0])
+        candidate_parameters, candidate_branches = self._candidate_parameters, self._candidate_branches
+        if self.branch_policy == "fixed":  # only candidates the policy can use
+            keep = candidate_branches == root_branch
+            candidate_parameters, candidate_branches = candidate_parameters[keep], candidate_branches[keep]
 
         level_configurations, level_scores = [], []
         for k in range(1, times.size):
             evaluator = self.compute_evaluator(obstacle_sets[k])
-            grid_count = self._candidate_parameters.shape[0]
+            grid_count = candidate_parameters.shape[0]
             solution, amsip = self.compute_candidates(
-                [targets[k]], self._candidate_parameters, self._candidate_branches, [grid_count], q_initial, evaluator
+                [targets[k]], candidate_parameters, candidate_branches, [grid_count], q_initial, evaluator
             )
             keep = np.flatnonzero(solution.feasible & (amsip >= 0.0))
             chosen = keep[self._suppress(solution.configurations[keep], amsip[keep])]
@@ -2752,22 +2691,30 @@ class PathPlanner(RedundancyPlanner):
             union = tuple(after) + tuple(p for p in before if not any(p is q for q in after))
             return self._build_evaluator(union) if len(union) > len(after) else self.compute_evaluator(after)
 
-        root_branch, level_branches = None, None
-        if not self.allow_branch_changes:
-            root_branch = int(self.parametrization.compute_parameters(q_initial[None])[1][0])
-            level_branches = [
-                self.parametrization.compute_parameters(c)[1] if c.shape[0] else np.zeros(0, dtype=int)
-                for c in level_configurations
-            ]
+        fractions = np.arange(1, self.transition_samples + 1) / (self.transition_samples + 1.0)
+
+        @functools.lru_cache(maxsize=None)
+        def level_path(level: int) -> tuple[np.ndarray, np.ndarray]:
+            # Edge into sample level + 1: the trajectory strictly between the two sample times.
+            first, last = targets[level], targets[level + 1]
+            if target_at is None:
+                return interpolate_path(first.position_m, first.approach, last.position_m, last.approach, fractions)
+            start, end = float(times[level]), float(times[level + 1])
+            inner = [target_at(start + fraction * (end - start)) for fraction in fractions.tolist()]
+            return sample_path([first, *inner, last], len(inner))
+        
+        def interior_path(levels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            paths = [level_path(level) for level in levels.tolist()]
+            return np.stack([p[0].reshape(-1, 3) for p in paths]), np.stack([p[1].reshape(-1, 3) for p in paths])
+
+        # With the fixed policy every candidate is on the root's branch: no labels needed.
         sequence = compute_reachable_sequence(
             q_initial,
             level_configurations,
             level_scores,
             self.compute_max_joint_steps(np.diff(times)),
-            transition_check=self.make_transition_check(transition_evaluator),
+            transition_check=self.make_transition_check(transition_evaluator, interior_path, np.diff(times)),
             max_transition_checks=self.max_transition_checks,
-            root_branch=root_branch,
-            level_branches=level_branches,
         )
         self.last_sequence = sequence
         initial_amsip = float(self.compute_evaluator(obstacle_sets[0]).compute_batch(q_initial[None]).amsip[0])
@@ -2800,6 +2747,5 @@ __all__ = [
     "TransitionCheck",
     "build_amsip_evaluator",
     "compute_reachable_sequence",
-    "compute_transition_clearances",
     "make_redundancy_parametrization",
 ]

@@ -2,11 +2,28 @@
 
 Sign convention. Khatib's FIRAS energy is positive and grows near obstacles; the seeds' AMSIP
 (000 eq.22) adds a *non-positive* potential ``U`` to AMSI, so here
-:math:`U = -\\sum_{links} \\sum_{primitives} u(\\rho)` with the FIRAS energy
+:math:`U = -\\sum_{links} \\sum_{objects} u(\\rho_{link,object})` with the FIRAS energy
 :math:`u(\\rho) = \\tfrac12 \\eta (1/\\rho - 1/\\rho_0)^2` for :math:`\\rho \\le \\rho_0` (003 eq.22).
 Ascending U moves links away from obstacles: :math:`\\partial U/\\partial q = -\\sum u'(\\rho)\\,
 \\nabla\\rho^T J_{psp}` is the joint-space form of Khatib's repulsive force
 :math:`\\Gamma = J_{psp}^T F` (003 eq.23–24).
+
+Objects, not primitives. Khatib's ρ is the distance of the point subject to the potential to
+the obstacle. An obstacle given as several primitives is one obstacle where they touch
+(:mod:`~avoidman_ros.core.obstacle_objects`: connected components within 1e-6 m), so
+:math:`\\rho_{link,object} = \\min_{k \\in object} \\rho_{link,k}` — the distance to the union —
+and ∂ρ/∂q is taken at the closest primitive's closest point. Describing the same solid with
+more touching primitives (a block as one box or as five) then leaves U and ∂U/∂q unchanged
+wherever the link's segment is outside the solid (the minimum is the union's distance
+exactly); inside it, ρ is the deepest single primitive's penetration, a lower bound of the
+union's. Collision flags and per-link clearances stay per primitive (their minimum is the
+same).
+
+Links. The potential acts on the links the robot checks
+(:attr:`~avoidman_ros.core.robot.Robot.checked_link_indices`): the intermediate links 1..n−1
+and the hand link n shortened at its hand end by the tip allowance
+(:attr:`~avoidman_ros.core.robot.Robot.checked_link_end_fractions`), the part of the tool that
+touches the working surface by design.
 
 Contact. u diverges as ρ → 0 and is undefined inside an obstacle. Below ``floor_distance_m``
 u continues along its tangent (C¹, finite, still decreasing in ρ), so a GA can rank penetrating
@@ -23,10 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avoidman_ros.core import segment_kernels
+from avoidman_ros.core import obstacle_objects, segment_kernels
 from avoidman_ros.core.compiled import kernel
 from avoidman_ros.core.geometry import ObstacleSet, Primitive
 from avoidman_ros.core.kinematics import ChainState
+from avoidman_ros.core.obstacle_objects import compute_object_labels
+from avoidman_ros.core.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -80,15 +99,23 @@ class LinkClearances:
 
     Attributes:
         clearance_m: Capsule-to-primitive signed distance ρ (negative = penetration), (B, L, K).
-        segment_fraction: Fraction t of the closest point along each link segment, (B, L, K).
+        segment_fraction: Fraction t of the closest point along each whole link ``P[i-1]–P[i]``
+            (a shortened last link's points have t ≤ its kept fraction), (B, L, K).
         gradient: Unit ∂ρ/∂x at the closest point, (B, L, K, 3).
         link_indices: The links (1-based) the rows of L refer to.
+        inside_fraction: Whole-link fractions ``(t_in, t_out)`` of the part of each bare
+            segment inside each primitive, ``(+inf, −inf)`` where it stays outside, (B, L, K, 2).
+        link_length_m: ``|P[i] − P[i-1]|`` of each link, (B, L).
+        state: The chain state the clearances were computed for.
     """
 
     clearance_m: np.ndarray
     segment_fraction: np.ndarray
     gradient: np.ndarray
     link_indices: tuple[int, ...]
+    inside_fraction: np.ndarray | None = None
+    link_length_m: np.ndarray | None = None
+    state: ChainState | None = None
 
     def minimum_per_link(self) -> np.ndarray:
         """Smallest clearance of each link over all primitives, (B, L); +inf with no primitives."""
@@ -102,6 +129,7 @@ def compute_link_clearances(
     obstacles: Sequence[Primitive] | ObstacleSet,
     link_radius_m: float,
     link_indices: Sequence[int],
+    link_end_fractions: Sequence[float] | np.ndarray | None = None,
 ) -> LinkClearances:
     """Clearances of the given links (segments ``P[i-1]–P[i]`` with radius) to every primitive.
 
@@ -113,7 +141,9 @@ def compute_link_clearances(
         state: Batched chain state.
         obstacles: Obstacle primitives (K of them), or an :class:`ObstacleSet` built once.
         link_radius_m: Capsule radius of the links.
-        link_indices: 1-based link indices, e.g. intermediate links 1..n-1.
+        link_indices: 1-based link indices, e.g. :attr:`Robot.checked_link_indices`.
+        link_end_fractions: Kept fraction (0, 1] of each link from ``P[i-1]``, (L,), e.g.
+            :attr:`Robot.checked_link_end_fractions`; default whole links.
     """
     obstacle_set = obstacles if isinstance(obstacles, ObstacleSet) else ObstacleSet(tuple(obstacles))
     joint_count = state.joint_origins_m.shape[1]
@@ -121,7 +151,26 @@ def compute_link_clearances(
         indices, link_tuple = _checked_link_tuple(link_indices, joint_count)
     else:
         indices, link_tuple = _check_link_indices(link_indices, joint_count)
-    return _capsule_clearances(state, obstacle_set, float(link_radius_m), indices, link_tuple, math.inf)
+    fractions = _check_end_fractions(link_end_fractions, indices.shape[0])
+    return _capsule_clearances(state, obstacle_set, float(link_radius_m), indices, link_tuple, math.inf, fractions)
+
+
+@functools.lru_cache(maxsize=64)
+def _whole_links(count: int) -> np.ndarray:
+    """End fractions 1 for ``count`` links (read-only, shared)."""
+    fractions = np.ones(count)
+    fractions.setflags(write=False)
+    return fractions
+
+
+def _check_end_fractions(link_end_fractions: Sequence[float] | np.ndarray | None, count: int) -> np.ndarray:
+    """The kept fractions as a contiguous float array of ``count`` values in (0, 1]."""
+    if link_end_fractions is None:
+        return _whole_links(count)
+    fractions = np.ascontiguousarray(link_end_fractions, dtype=float).reshape(-1)
+    if fractions.shape != (count,) or not np.all((fractions > 0.0) & (fractions <= 1.0)):
+        raise ValueError(f"link_end_fractions must be {count} numbers in (0, 1], got {fractions.tolist()}")
+    return fractions
 
 
 def _check_link_indices(link_indices: Sequence[int], joint_count: int) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -141,28 +190,34 @@ def _checked_link_tuple(link_indices: tuple[int, ...] | range, joint_count: int)
 
 def _capsule_clearances(
     state: ChainState, obstacle_set: ObstacleSet, radius_m: float, indices: np.ndarray,
-    link_tuple: tuple[int, ...], cutoff_m: float,
+    link_tuple: tuple[int, ...], cutoff_m: float, end_fractions: np.ndarray,
 ) -> LinkClearances:
     """The compiled query shared by :func:`compute_link_clearances` and :class:`ObstaclePotential`."""
     origins = state.joint_origins_m
     shape = (origins.shape[0], indices.shape[0], len(obstacle_set))
     clearance, fraction, gradient = np.empty(shape), np.empty(shape), np.empty(shape + (3,))
+    inside = np.empty(shape + (2,))
+    link_length = np.zeros(shape[:2])
     if shape[2]:
         segment_kernels.compute_capsule_clearances(
-            origins, state.hand_position_m, indices, obstacle_set._packed_kinds, obstacle_set._packed_rows,
-            radius_m, cutoff_m, clearance, fraction, gradient,
+            origins, state.hand_position_m, indices, end_fractions, obstacle_set._packed_kinds,
+            obstacle_set._packed_rows, radius_m, cutoff_m, clearance, fraction, gradient, inside, link_length,
         )
-    return LinkClearances(clearance, fraction, gradient, link_tuple)
+    return LinkClearances(clearance, fraction, gradient, link_tuple, inside, link_length, state)
 
 
 class ObstaclePotential:
-    """:math:`U = -\\sum u(\\rho)` over links × primitives, with its joint-space gradient.
+    """:math:`U = -\\sum u(\\rho)` over links × objects, with its joint-space gradient.
 
     Attributes:
         obstacles: The primitives that create potential spaces.
         firas: The FIRAS energy.
         link_radius_m: Capsule radius of the links.
-        link_indices: Links subject to the potential (default: intermediate links 1..n-1).
+        link_indices: Links subject to the potential (e.g. :attr:`Robot.checked_link_indices`).
+        link_end_fractions: Kept fraction of each of those links from ``P[i-1]``, (L,).
+        object_labels: Object of each primitive (:func:`~avoidman_ros.core.obstacle_objects.
+            compute_object_labels`), (K,).
+        object_count: Number of objects M.
     """
 
     def __init__(
@@ -171,6 +226,7 @@ class ObstaclePotential:
         firas: FirasPotential,
         link_radius_m: float,
         link_indices: Sequence[int],
+        link_end_fractions: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         self.obstacles: tuple[Primitive, ...] = tuple(obstacles)
         self.firas: FirasPotential = firas
@@ -182,11 +238,35 @@ class ObstaclePotential:
         if self._link_array.size and self._link_array.min() < 1:
             raise ValueError(f"link indices must be >= 1, got {list(self.link_indices)}")
         self._last_link: int = int(self._link_array.max()) if self._link_array.size else 0
+        self.link_end_fractions: np.ndarray = _check_end_fractions(link_end_fractions, len(self.link_indices))
+        # Objects once per obstacle tuple (coal distances of the primitive pairs).
+        self.object_labels: np.ndarray = compute_object_labels(self.obstacles)
+        self.object_count: int = int(self.object_labels.max()) + 1 if self.object_labels.size else 0
+        self._one_primitive_per_object: bool = self.object_count == len(self.obstacles)
+        self._object_members: tuple[np.ndarray, ...] = tuple(
+            np.flatnonzero(self.object_labels == index) for index in range(self.object_count)
+        )
+
+    @classmethod
+    def for_robot(
+        cls, robot: Robot, obstacles: Sequence[Primitive], firas: FirasPotential, link_radius_m: float | None = None
+    ) -> ObstaclePotential:
+        """The potential of the links ``robot`` checks (its tip allowance on link n).
+
+        Args:
+            robot: The manipulator (:attr:`Robot.checked_link_indices`, its end fractions).
+            obstacles: The primitives.
+            firas: The FIRAS energy.
+            link_radius_m: Capsule radius; default the robot's.
+        """
+        radius = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
+        return cls(obstacles, firas, radius, robot.checked_link_indices, robot.checked_link_end_fractions)
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
         links = self._checked_links(state.joint_origins_m.shape[1])
-        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, links, self.link_indices, math.inf)
+        return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, links, self.link_indices, math.inf,
+                                   self.link_end_fractions)
 
     def compute_near_clearances(self, state: ChainState) -> LinkClearances:
         """Like :meth:`compute_clearances`, exact only where the potential can be nonzero.
@@ -202,7 +282,7 @@ class ObstaclePotential:
         # The bare segment's distance is the capsule's plus the radius.
         links = self._checked_links(state.joint_origins_m.shape[1])
         return _capsule_clearances(state, self.obstacle_set, self.link_radius_m, links, self.link_indices,
-                                   self.near_cutoff_m)
+                                   self.near_cutoff_m, self.link_end_fractions)
 
     @property
     def near_cutoff_m(self) -> float:
@@ -218,15 +298,60 @@ class ObstaclePotential:
             raise IndexError(f"link indices must be in 1..{joint_count}, got {list(self.link_indices)}")
         return self._link_array
 
+    def compute_object_clearances(
+        self, clearances: LinkClearances
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Clearance of each link to each object, with the closest primitive's point data.
+
+        Outside an object :math:`\\rho_{link,object} = \\min_{k \\in object} \\rho_{link,k}` (the
+        first primitive on ties, NaN if any is NaN, as ``np.argmin``); where the bare segment
+        enters it, ρ = −r − (length of the segment inside the union of its primitives)
+        (:func:`~avoidman_ros.core.obstacle_objects.compute_object_row`).
+
+        Args:
+            clearances: From :meth:`compute_clearances` (or the near variant) on this potential.
+
+        Returns:
+            ``(clearance (B, L, M), fraction (B, L, M), gradient (B, L, M, 3), closest (B, L, M))``:
+            the closest primitive's fraction and unit gradient, and its index (−1 where the
+            segment is inside the object: fraction and gradient are then 0 placeholders).
+        """
+        per_primitive = clearances.clearance_m
+        inside = clearances.inside_fraction
+        shape = per_primitive.shape[:-1] + (self.object_count,)
+        if self._one_primitive_per_object and not np.any(inside[..., 0] <= inside[..., 1]):
+            closest = np.broadcast_to(np.arange(shape[-1], dtype=np.int64), shape)
+            return per_primitive, clearances.segment_fraction, clearances.gradient, closest
+        clearance, closest = np.empty(shape), np.empty(shape, dtype=np.int64)
+        obstacle_objects.compute_object_clearances(
+            per_primitive, inside, clearances.link_length_m, self.object_labels, self.object_count,
+            self.link_radius_m, clearance, closest,
+        )
+        chosen = np.maximum(closest, 0)
+        outside = closest >= 0
+        fraction = np.where(outside, np.take_along_axis(clearances.segment_fraction, chosen, axis=-1), 0.0)
+        gradient = np.where(
+            outside[..., None], np.take_along_axis(clearances.gradient, chosen[..., None], axis=-2), 0.0
+        )
+        return clearance, fraction, gradient, closest
+
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
-        """U ≤ 0 for each configuration of the batch, (B,)."""
+        """U ≤ 0 for each configuration of the batch, (B,): Σ over links × objects."""
+        object_clearance = self.compute_object_clearances(clearances)[0]
         # 0.0 - x rather than -x: no "-0" in reports when nothing is near.
-        return 0.0 - np.sum(self.firas.compute_value(clearances.clearance_m), axis=(-2, -1))
+        return 0.0 - np.sum(self.firas.compute_value(object_clearance), axis=(-2, -1))
+
+    def compute_contact_depth(self, clearances: LinkClearances) -> np.ndarray:
+        """Σ over links × objects of the penetration depth max(0, −ρ_link,object), m, (B,)."""
+        object_clearance = self.compute_object_clearances(clearances)[0]
+        return np.sum(np.clip(-object_clearance, 0.0, None), axis=(-2, -1))
 
     def compute_potential_gradient(self, clearances: LinkClearances, link_point_jacobians: np.ndarray) -> np.ndarray:
         """∂U/∂q, (B, n).
 
-        The closest point on link i at fraction t moves with :math:`(1-t) J_{P[i-1]} + t J_{P[i]}`
+        Each (link, object) pair acts through its closest primitive's closest point
+        (:meth:`compute_object_clearances`). The closest point on link i at fraction t moves with
+        :math:`(1-t) J_{P[i-1]} + t J_{P[i]}`
         (both points are fixed in link i), and :math:`\\partial\\rho/\\partial q = \\nabla\\rho^T J_{psp}`
         (the closest point may slide along the link, but to first order that does not change ρ).
 
@@ -234,14 +359,76 @@ class ObstaclePotential:
             clearances: From :meth:`compute_clearances` on the same state.
             link_point_jacobians: Jacobians of ``P[0..n]``, (B, n+1, 3, n).
         """
-        _, derivative = self.firas.compute_value_and_derivative(clearances.clearance_m)  # (B, L, K)
+        object_clearance, object_fraction, object_gradient, closest = self.compute_object_clearances(clearances)
+        _, derivative = self.firas.compute_value_and_derivative(object_clearance)  # (B, L, M)
+        inside_pairs = np.argwhere(closest < 0)
         gradient = np.empty((link_point_jacobians.shape[0], link_point_jacobians.shape[-1]))
         _accumulate_potential_gradient(
-            np.ascontiguousarray(derivative), np.ascontiguousarray(clearances.gradient),
-            np.ascontiguousarray(clearances.segment_fraction), np.ascontiguousarray(link_point_jacobians),
+            np.where(closest < 0, 0.0, derivative), np.ascontiguousarray(object_gradient),
+            np.ascontiguousarray(object_fraction), np.ascontiguousarray(link_point_jacobians),
             np.asarray(self.link_indices, dtype=np.int64), gradient,
         )
+        for b, l, m in inside_pairs.tolist():
+            if derivative[b, l, m] != 0.0:
+                # ρ = −r − λ: ∂U/∂q = −u'(ρ) ∂ρ/∂q = u'(ρ) ∂λ/∂q.
+                gradient[b] += derivative[b, l, m] * self._inside_length_rate(clearances, link_point_jacobians, b, l, m)
         return gradient
+
+    def _inside_length_rate(
+        self, clearances: LinkClearances, link_point_jacobians: np.ndarray, b: int, l: int, m: int
+    ) -> np.ndarray:
+        """∂λ/∂q of the length λ of link l's segment inside object m (configuration b), (n,).
+
+        λ = Σ over the merged intervals of |X_out − X_in| (points on the segment, direction u).
+        An end of the interval on the object's surface (normal n, the primitive's sd gradient
+        there) slides along the segment as it moves: from n·(δX + u δs) = 0 at a fixed
+        fraction, :math:`u \\cdot \\delta X_e = (u - n/(n \\cdot u)) \\cdot \\delta X` (|n·u| kept
+        ≥ 1e-6: the rate grows without bound as the segment grazes the surface); an end at the
+        segment's own end moves with it, :math:`u \\cdot \\delta X`.
+        """
+        state = clearances.state
+        link = self.link_indices[l]
+        kept = float(self.link_end_fractions[l])
+        points = np.concatenate([state.joint_origins_m[b], state.hand_position_m[b][None]], axis=0)
+        start = points[link - 1]
+        vector = points[link] - start
+        rate = np.zeros(link_point_jacobians.shape[-1])
+        length = float(np.linalg.norm(vector))
+        if length == 0.0:  # a point: nothing of it has a length inside
+            return rate
+        direction = vector / length
+        inside = clearances.inside_fraction[b, l]
+        intervals = sorted(
+            ((float(inside[k, 0]), float(inside[k, 1]), int(k)) for k in self._object_members[m]
+             if inside[k, 0] <= inside[k, 1]),
+            key=lambda interval: interval[0],
+        )
+        components: list[list] = []
+        for low, high, index in intervals:
+            if components and low <= components[-1][2] + obstacle_objects.INTERVAL_MERGE_FRACTION:
+                if high > components[-1][2]:
+                    components[-1][2], components[-1][3] = high, index
+            else:
+                components.append([low, index, high, index])
+        for low, low_index, high, high_index in components:
+            for fraction, index, sign in ((high, high_index, 1.0), (low, low_index, -1.0)):
+                jacobian = ((1.0 - fraction) * link_point_jacobians[b, link - 1]
+                            + fraction * link_point_jacobians[b, link])
+                at_segment_end = fraction >= kept if sign > 0.0 else fraction <= 0.0
+                if at_segment_end:
+                    along = direction
+                else:
+                    _, normal = self.obstacles[index].compute_signed_distance_and_gradient(start + fraction * vector)
+                    normal = np.asarray(normal, dtype=float).reshape(3)
+                    cosine = float(normal @ direction)
+                    cosine = max(cosine, _GRAZING_COSINE) if sign > 0.0 else min(cosine, -_GRAZING_COSINE)
+                    along = direction - normal / cosine
+                rate += sign * (along @ jacobian)
+        return rate
+
+
+#: Smallest |n·u| of a segment crossing an object's surface in :meth:`ObstaclePotential._inside_length_rate`.
+_GRAZING_COSINE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -294,7 +481,10 @@ class JointLimitBarrier:
 
 @kernel
 def _accumulate_potential_gradient(derivative, distance_gradient, fraction, point_jacobians, link_indices, out):
-    """out[b] = −Σ_{l,k} u'(ρ) ∇ρᵀ ((1 − t) J_{P[i−1]} + t J_{P[i]}) (:meth:`ObstaclePotential.compute_potential_gradient`)."""
+    """out[b] = −Σ_{l,m} u'(ρ) ∇ρᵀ ((1 − t) J_{P[i−1]} + t J_{P[i]}).
+
+    :meth:`ObstaclePotential.compute_potential_gradient`, m running over objects.
+    """
     batch, links, primitives = derivative.shape
     joints = point_jacobians.shape[-1]
     for b in range(batch):

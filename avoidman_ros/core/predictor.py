@@ -31,7 +31,8 @@ Difference baseline (a documented, configurable addition). The seeds difference 
 Runge–Kutta step h = 0.03 s (001 §5) while predicting up to 3·t̂ = 1.8 s ahead, so a = 60 and the
 coefficients of eq.14 reach ±a² ≈ 3600. In a sampled closed loop the history is the controller's
 own output one or two steps earlier, and that gain makes the loop unstable (see
-:func:`compute_loop_spectral_radius`): with the 002 §VI numbers the second-order loop diverges for
+:func:`compute_loop_spectral_radius`, which also covers the implicit and task readings of
+:mod:`avoidman_ros.core.predictive` that avoid it): with the 002 §VI numbers the second-order loop diverges for
 any useful gain. ``difference_steps = m`` takes the differences over δ = m·h instead
 (q(t), q(t−δ), q(t−2δ), a = τ/δ); m = 1 is the seeds' formula and the default.
 
@@ -172,39 +173,95 @@ def _predict(q, history, a, order, m):
     return predictions
 
 
+#: Readings of q̂ the loop analysis knows (see :mod:`avoidman_ros.core.predictive`).
+LOOP_FORMS = ("explicit", "implicit", "task")
+
+
+def compute_explicit_gain_limit(
+    horizons_s: np.ndarray, weights: np.ndarray, step_s: float, null_space_gain: float = 1.0
+) -> float:
+    """Largest K_v of a stable explicit first-order loop with differences over h (m = 1), 1/s.
+
+    .. math::
+
+        K_{v,max} = \\frac{1}{\\mu\\,(c + h/2)}, \\qquad c = \\sum_i k_i \\tau_i
+
+    (derivation in :func:`compute_loop_spectral_radius`). With the 002 §VI numbers (c = 1.56 s,
+    h = 0.03 s) that is 0.635/μ: 0.635 for μ = 1, 1.5–2.3 for the PA10's μ = 0.28–0.43.
+
+    Args:
+        horizons_s: τ_i, shape (p,), s.
+        weights: k_i, shape (p,).
+        step_s: h, s.
+        null_space_gain: μ in (0, 1].
+    """
+    weighted_horizon_s = float(np.asarray(weights, dtype=float) @ np.asarray(horizons_s, dtype=float))
+    return 1.0 / (null_space_gain * (weighted_horizon_s + 0.5 * step_s))
+
+
 def compute_loop_spectral_radius(
     predictor: ConfigurationPredictor,
     horizons_s: np.ndarray,
     weights: np.ndarray,
     redundancy_gain: float,
     null_space_gain: float = 1.0,
+    form: str = "explicit",
 ) -> float:
     """Spectral radius of the sampled predictive loop along one null-space direction.
 
-    Model: the redundancy coordinate x moves by :math:`x_{k+1} = x_k + h\\,\\mu\\, l_k` (ideal
-    actuator, zero-order hold, μ the gain of N along that direction, ≤ 1) under
-    :math:`l_k = K_v \\sum_i k_i (x_d - \\hat x_i)` (001 eq.9 / 002 eq.8) with the predictor's
-    :math:`\\hat x_i = \\sum_j c_{ij}\\, x_{k - j m}`. That is the linear recursion
-    :math:`x_{k+1} = x_k - g \\sum_j \\bar c_j x_{k-jm} + g x_d`, :math:`g = h \\mu K_v`,
-    :math:`\\bar c_j = \\sum_i k_i c_{ij}`; the loop is stable iff every root of its characteristic
-    polynomial lies inside the unit circle.
+    Model: the redundancy coordinate x (the component of the redundancy joints along an
+    eigenvector of S N S, S the selection of the redundancy joints) moves by
+    :math:`x_{k+1} = x_k + h\\,\\mu\\, l_k` (ideal actuator, zero-order hold, Euler step h, task part
+    zero), μ ∈ (0, 1] that eigenvalue (the null-space gain,
+    :func:`~avoidman_ros.core.predictive.compute_null_space_gains`; 0.28–0.43 on the PA10 along
+    the pa10_straight and pa10_curve paths), under
+    :math:`l_k = K_v \\sum_i k_i (x_d - \\hat x_i)` (001 eq.9 / 002 eq.8). The readings of
+    :math:`\\hat x_i`:
 
-    For the first order with m = 1 this reduces (Jury's test) to
-    :math:`\\mu K_v (\\sum_i k_i \\tau_i + h/2) < 1`.
+    * ``explicit`` (001 eq.11–13, 002 eq.14): :math:`\\hat x_i = \\sum_j c_{ij}\\, x_{k - j m}` from the
+      history. The recursion :math:`x_{k+1} = x_k - g \\sum_j \\bar c_j x_{k-jm} + g x_d`,
+      :math:`g = h \\mu K_v`, :math:`\\bar c_j = \\sum_i k_i c_{ij}`, is stable iff every root of
+      :math:`z^{L} - z^{L-1} + g \\sum_j \\bar c_j z^{L-1-jm}` (L = order·m + 1) lies inside the unit
+      circle. First order, m = 1: :math:`z^2 - (1 - g - b) z - b` with :math:`b = \\mu K_v c`,
+      :math:`c = \\sum_i k_i \\tau_i`; Jury's conditions are b < 1, g > 0 and
+      2 − g − 2b > 0, and the last is the binding one: a root leaves through z = −1 at
+
+      .. math:: \\mu K_v (c + h/2) = 1.
+
+    * ``implicit``: :math:`\\hat x_i = x_k + \\tau_i \\dot x_k` with the *current*
+      :math:`\\dot x_k = \\mu l_k` (+ the task part, and for the second order
+      :math:`\\tfrac12 \\tau_i^2 \\ddot q` of the task part: neither depends on l, so neither enters
+      the homogeneous loop and both orders have the same pole). Solving
+      :math:`l = K_v (x_d - x - c \\mu l)` gives :math:`l = K_v (x_d - x) / (1 + \\mu K_v c)` and the one
+      pole :math:`z = 1 - h \\mu K_v / (1 + \\mu K_v c)`, in (1 − h/c, 1): stable for every K_v
+      when c > h/2.
+    * ``task``: :math:`\\hat x_i` from the task part only, so l = K_v (x_d − x) + const and
+      :math:`z = 1 - h \\mu K_v`: stable for K_v < 2/(h μ), as multi-preview (000 eq.25).
 
     Args:
-        predictor: The predictor (order, h, m).
+        predictor: The predictor (order, h, m); only h is used for ``implicit`` and ``task``.
         horizons_s: τ_i, shape (p,), s.
         weights: k_i, shape (p,).
-        redundancy_gain: K_v, 1/s.
+        redundancy_gain: K_v (one number), 1/s.
         null_space_gain: μ in (0, 1].
+        form: ``explicit``, ``implicit`` or ``task``.
 
     Returns:
         The largest root magnitude (< 1: stable).
+
+    Raises:
+        ValueError: Unknown form.
     """
+    if form not in LOOP_FORMS:
+        raise ValueError(f"loop form must be one of {'|'.join(LOOP_FORMS)}, got {form!r}")
+    gain = predictor.step_s * null_space_gain * redundancy_gain
+    if form == "task":
+        return abs(1.0 - gain)
+    if form == "implicit":
+        weighted_horizon_s = float(np.asarray(weights, dtype=float) @ np.asarray(horizons_s, dtype=float))
+        return abs(1.0 - gain / (1.0 + null_space_gain * redundancy_gain * weighted_horizon_s))
     coefficients = np.asarray(weights, dtype=float) @ predictor.compute_coefficients(horizons_s)  # (3,)
     m = predictor.difference_steps
-    gain = predictor.step_s * null_space_gain * redundancy_gain
     # z^{L} - z^{L-1} + g sum_j c_j z^{L-1-jm}, L = order·m + 1.
     degree = predictor.order * m + 1
     polynomial = np.zeros(degree + 1)

@@ -8,6 +8,7 @@ against these methods.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import coal
@@ -62,6 +63,9 @@ class Robot:
         task_dimension: m, rows of the task Jacobian.
         link_radius_m: Radius of every link capsule for distance queries.
         link_lengths_m: ``|P[i] - P[i-1]|`` for i = 1..n, shape (n,).
+        tip_allowance_m: Length of the last link n, at its hand end, that is not checked for
+            collision nor subject to the potential: the part of the tool that touches the working
+            surface by design. The rest of link n is (see :attr:`checked_link_indices`).
         hand_frame_id: Pinocchio frame id of the hand (tool centre point).
         kinematics: Batched kinematics of the same chain.
     """
@@ -75,6 +79,7 @@ class Robot:
         link_radius_m: float,
         hand_offset_m: np.ndarray | None = None,
         velocity_limits_rad_s: np.ndarray | None = None,
+        tip_allowance_m: float = 0.0,
     ) -> None:
         """Load the model.
 
@@ -87,6 +92,11 @@ class Robot:
             hand_offset_m: If given, the hand frame's translation in the last joint frame
                 (a tool-length change), shape (3,).
             velocity_limits_rad_s: If given, overrides the URDF speed limits, shape (n,).
+            tip_allowance_m: Unchecked length at the hand end of link n, m (>= 0; at or beyond
+                the link's length link n is not checked at all).
+
+        Raises:
+            ValueError: A negative or non-finite ``tip_allowance_m``.
         """
         self.name: str = name
         self.model: pin.Model = pin.buildModelFromUrdf(urdf_path)
@@ -113,6 +123,35 @@ class Robot:
         self.kinematics: SerialChainKinematics = SerialChainKinematics(self.model, self.hand_frame_id)
         points = self.compute_link_points(np.zeros(self.nq))
         self.link_lengths_m: np.ndarray = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        allowance = float(tip_allowance_m)
+        if not (allowance >= 0.0 and math.isfinite(allowance)):
+            raise ValueError(f"tip_allowance_m must be a finite number >= 0, got {tip_allowance_m}")
+        self.tip_allowance_m: float = allowance
+
+    @property
+    def checked_link_indices(self) -> tuple[int, ...]:
+        """Links checked for collision and subject to the potential, 1-based.
+
+        The intermediate links 1..n−1, and link n unless the tip allowance covers all of it.
+        """
+        last_length = float(self.link_lengths_m[-1])
+        if self.tip_allowance_m < last_length:
+            return tuple(range(1, self.nq + 1))
+        return tuple(range(1, self.nq))
+
+    @property
+    def checked_link_end_fractions(self) -> np.ndarray:
+        """Kept fraction of each checked link, measured from ``P[i-1]``, (L,) read-only.
+
+        1 for the intermediate links; :math:`1 - a/\\ell_n` for link n (tip allowance a, length
+        :math:`\\ell_n`): its segment runs from ``P[n-1]`` to ``P[n-1] + (1 - a/ℓ_n)(P[n] - P[n-1])``.
+        """
+        links = self.checked_link_indices
+        fractions = np.ones(len(links))
+        if links and links[-1] == self.nq:
+            fractions[-1] = 1.0 - self.tip_allowance_m / float(self.link_lengths_m[-1])
+        fractions.setflags(write=False)
+        return fractions
 
     # Reference path (pinocchio, one configuration) -------------------------------------------
 

@@ -32,6 +32,12 @@ class RobotSpec:
         link_radius_m: Default capsule radius.
         influence_distance_m: Default FIRAS influence distance ρ₀ (potential spaces of 000).
         potential_gain: Default FIRAS gain η.
+        tip_allowance_m: Default unchecked length at the hand end of the last link, m
+            (:attr:`Robot.tip_allowance_m`). Planar arms: three link radii, so the shortened
+            capsule's end clears a surface the hand touches whenever the last link meets it at
+            more than asin(1/3) ≈ 19.5° (at one radius or less it would touch it at every
+            approach angle). PA10: two radii (0.12 m), which keeps the flange end of its 0.16 m
+            last link checked.
     """
 
     name: str
@@ -42,6 +48,7 @@ class RobotSpec:
     link_radius_m: float
     influence_distance_m: float
     potential_gain: float
+    tip_allowance_m: float = 0.0
 
 
 ROBOT_SPECS: dict[str, RobotSpec] = {
@@ -56,6 +63,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             0.02,
             0.05,
             1e-4,
+            0.06,
         ),
         RobotSpec(
             "planar4_100",
@@ -66,6 +74,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             0.05,
             0.30,
             1e-2,
+            0.15,
         ),
         RobotSpec(
             "planar7_025",
@@ -76,6 +85,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             0.02,
             0.05,
             1e-4,
+            0.06,
         ),
         RobotSpec(
             "pa10",
@@ -86,6 +96,7 @@ ROBOT_SPECS: dict[str, RobotSpec] = {
             0.06,
             0.10,
             1e-3,
+            0.12,
         ),
     )
 }
@@ -101,6 +112,7 @@ def load_robot(
     link_radius_m: float | None = None,
     tool_length_m: float | None = None,
     velocity_limits_rad_s: np.ndarray | None = None,
+    tip_allowance_m: float | None = None,
 ) -> Robot:
     """Load a registered robot.
 
@@ -109,6 +121,9 @@ def load_robot(
         link_radius_m: Capsule radius override, m (> 0).
         tool_length_m: PA10 only: tool length beyond the flange, m (>= 0).
         velocity_limits_rad_s: Joint speed limit override, shape (n,), rad/s (> 0).
+        tip_allowance_m: Unchecked length at the hand end of the last link, m: >= 0 and below
+            the last link's length when given; the registry default (capped at that length,
+            which leaves the link unchecked, e.g. for a PA10 with a short tool) otherwise.
 
     Raises:
         ValueError: Unknown name or invalid override, with a message naming it.
@@ -135,6 +150,16 @@ def load_robot(
         hand_offset_m=hand_offset,
         velocity_limits_rad_s=velocity_limits_rad_s,
     )
+    last_length = float(robot.link_lengths_m[-1])
+    if tip_allowance_m is None:
+        robot.tip_allowance_m = min(spec.tip_allowance_m, last_length)
+    else:
+        allowance = float(tip_allowance_m)
+        if not 0.0 <= allowance < last_length:
+            raise ValueError(
+                f"tip_allowance_m must be >= 0 and < the last link's length {last_length:.6g} m, got {tip_allowance_m}"
+            )
+        robot.tip_allowance_m = allowance
     if velocity_limits_rad_s is not None:
         limits = robot.velocity_limits_rad_s
         if limits.shape != (robot.nq,) or not np.all(limits > 0.0):

@@ -25,11 +25,12 @@ import yaml
 
 from avoidman_ros.core.camera import CameraWindow
 from avoidman_ros.core.configuration import ConfigurationError, Section, load_yaml_mapping
-from avoidman_ros.core.controllers import CONTROLLER_MODES, WEIGHT_SUM_TOLERANCE
+from avoidman_ros.core.controllers import CONTROLLER_MODES, PREDICTION_FORMS, WEIGHT_SUM_TOLERANCE
 from avoidman_ros.core.geometry import primitive_from_dict
 from avoidman_ros.core.ik import RedundancyParametrization, make_redundancy_parametrization
 from avoidman_ros.core.obstacles import parse_primitives
 from avoidman_ros.core.potential import compute_link_clearances
+from avoidman_ros.core.reachability import BRANCH_POLICIES
 from avoidman_ros.core.robot import Robot, TaskKind
 from avoidman_ros.core.robots import ROBOT_SPECS, list_robot_names, load_robot
 from avoidman_ros.core.trajectory import ArcSegment, DwellSegment, HandTrajectory, LineSegment
@@ -72,6 +73,7 @@ CONTROLLER_KEYS = (
     "weights",
     "redundancy_joints",
     "prediction_difference_steps",
+    "prediction_form",
 )
 
 
@@ -94,7 +96,10 @@ class ControllerParameters:
         weights: k_1..k_p, each ≥ 0, summing to 1 (000 eq.25, 002 §VI).
         redundancy_joints: 0-based joints the redundancy vector l acts on (001 eq.8: q1, q2 → (0, 1)).
         prediction_difference_steps: m: predictive modes difference the history over m·h (1 = the
-            seeds' eq.14 with h; see controllers.PredictiveController on stability).
+            seeds' eq.14 with h; see predictive.PredictiveController on stability).
+        prediction_form: Reading of the predictive modes' q̂: ``explicit`` (the seeds' backward
+            differences), ``implicit`` (q̇ ∋ N l solved for l; default) or ``task`` (task part
+            only); see ``docs/PREDICTIVE.md``.
     """
 
     kp: float
@@ -105,6 +110,7 @@ class ControllerParameters:
     weights: tuple[float, ...]
     redundancy_joints: tuple[int, ...]
     prediction_difference_steps: int = 1
+    prediction_form: str = "implicit"
 
 
 @dataclass(frozen=True)
@@ -121,6 +127,13 @@ class PlannerParameters:
             a peak.
         peak_count: Peaks (niches) kept per future time (≥ 1).
         seed_offset: Added to the episode seed for the planner's generator (≥ 0).
+        branch_policy: ``fixed`` (every planner stays on the initial IK branch; the GA breeds only
+            it) or ``free`` (all branches; a transition may cross the boundary between two
+            branches only where the motion with the hand on the path passes it continuously and
+            collision-free), core/reachability.py.
+        transition_step_s: Spacing of the path samples along which a transition is checked, s
+            (the camera measures the hand path every t̂/M, M = ⌈t̂ / transition_step_s⌉).
+        transition_clearance_m: Clearance every checked link must exceed along a transition, m.
     """
 
     population_size: int
@@ -131,6 +144,9 @@ class PlannerParameters:
     niche_radius: float
     peak_count: int
     seed_offset: int
+    branch_policy: str = "fixed"
+    transition_step_s: float = 0.5
+    transition_clearance_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -183,6 +199,8 @@ class Scenario:
         modes: Resolved controller parameters for every mode in :data:`MODE_NAMES`.
         mode_overrides: The raw per-mode overrides of the file.
         raw: The mapping after overrides (for logging the exact configuration used).
+        tip_allowance_m: Unchecked length at the hand end of the last link, m (``robot.tip_allowance_m``;
+            None: the registry default, :attr:`~avoidman_ros.core.robots.RobotSpec.tip_allowance_m`).
     """
 
     name: str
@@ -202,10 +220,14 @@ class Scenario:
     modes: Mapping[str, ControllerParameters]
     mode_overrides: Mapping[str, Mapping[str, Any]]
     raw: Mapping[str, Any]
+    tip_allowance_m: float | None = None
 
     def build_robot(self) -> Robot:
-        """Load the robot with this scenario's link radius and tool."""
-        return load_robot(self.robot_name, link_radius_m=self.link_radius_m, tool_length_m=self.tool_length_m)
+        """Load the robot with this scenario's link radius, tool and tip allowance."""
+        return load_robot(
+            self.robot_name, link_radius_m=self.link_radius_m, tool_length_m=self.tool_length_m,
+            tip_allowance_m=self.tip_allowance_m,
+        )
 
     def build_camera(self, seed: int | None = None) -> CameraWindow:
         """A fresh camera window (empty memory); ``seed`` replaces the file's noise seed."""
@@ -398,7 +420,7 @@ def parse_scenario(raw: Mapping[str, Any], source: str, default_name: str = "sce
     description = top.string("description", default="")
 
     robot_section = top.section("robot")
-    robot_section.reject_unknown(["name", "link_radius_m", "tool_length_m"])
+    robot_section.reject_unknown(["name", "link_radius_m", "tool_length_m", "tip_allowance_m"])
     robot_name = robot_section.string("name", choices=list_robot_names())
     spec = ROBOT_SPECS[robot_name]
     link_radius = robot_section.number("link_radius_m", default=spec.link_radius_m, minimum=0.0, exclusive_minimum=True)
@@ -410,6 +432,16 @@ def parse_scenario(raw: Mapping[str, Any], source: str, default_name: str = "sce
             )
         tool_length = robot_section.number("tool_length_m", minimum=0.0)
     robot = load_robot(robot_name, link_radius_m=link_radius, tool_length_m=tool_length)
+    tip_allowance: float | None = None
+    if robot_section.has("tip_allowance_m"):
+        tip_allowance = robot_section.number("tip_allowance_m", minimum=0.0)
+        last_length = float(robot.link_lengths_m[-1])
+        if not tip_allowance < last_length:
+            raise robot_section.error(
+                "tip_allowance_m",
+                f"expected a number >= 0 and < the last link's length {last_length:g} m, got {tip_allowance:g}",
+            )
+        robot.tip_allowance_m = tip_allowance
 
     trajectory = _parse_trajectory(top.section("trajectory"), robot)
     world = _parse_world(top.section("world", default={}))
@@ -475,6 +507,7 @@ def parse_scenario(raw: Mapping[str, Any], source: str, default_name: str = "sce
         modes=MappingProxyType(modes),
         mode_overrides=MappingProxyType(mode_overrides),
         raw=MappingProxyType(dict(raw)),
+        tip_allowance_m=tip_allowance,
     )
 
 
@@ -684,6 +717,7 @@ _CONTROLLER_DEFAULTS: dict[str, Any] = {
     "weights": [0.30, 0.65, 0.05],
     "redundancy_joints": [0, 1],
     "prediction_difference_steps": 1,
+    "prediction_form": "implicit",
 }
 
 
@@ -731,6 +765,12 @@ def _parse_controller(section: Section, joint_count: int, defaults: Section | No
             "redundancy_joints",
             f"expected a non-empty list of distinct 0-based joint indices below {joint_count}, got {joints!r}",
         )
+    form_section = source_of("prediction_form")
+    prediction_form = form_section.string("prediction_form", default=_CONTROLLER_DEFAULTS["prediction_form"])
+    if prediction_form not in PREDICTION_FORMS:
+        raise form_section.error(
+            "prediction_form", f"expected {'|'.join(PREDICTION_FORMS)}, got {prediction_form!r}"
+        )
     return ControllerParameters(
         kp=number("kp", minimum=0.0),
         kv=number("kv", minimum=0.0),
@@ -742,13 +782,14 @@ def _parse_controller(section: Section, joint_count: int, defaults: Section | No
         prediction_difference_steps=source_of("prediction_difference_steps").integer(
             "prediction_difference_steps", default=_CONTROLLER_DEFAULTS["prediction_difference_steps"], minimum=1
         ),
+        prediction_form=prediction_form,
     )
 
 
 def _parse_planner(section: Section) -> PlannerParameters:
     section.reject_unknown(
         ["population_size", "generations_per_period", "mutation_rate", "mutation_scale", "crossover_rate",
-         "niche_radius", "peak_count", "seed_offset"]
+         "niche_radius", "peak_count", "seed_offset", "branch_policy", "transition_step_s", "transition_clearance_m"]
     )
     return PlannerParameters(
         population_size=section.integer("population_size", default=64, minimum=2),
@@ -759,6 +800,9 @@ def _parse_planner(section: Section) -> PlannerParameters:
         niche_radius=section.number("niche_radius", default=0.35, minimum=0.0, exclusive_minimum=True),
         peak_count=section.integer("peak_count", default=4, minimum=1),
         seed_offset=section.integer("seed_offset", default=0, minimum=0),
+        branch_policy=section.string("branch_policy", default="fixed", choices=BRANCH_POLICIES),
+        transition_step_s=section.number("transition_step_s", default=0.5, minimum=0.0, exclusive_minimum=True),
+        transition_clearance_m=section.number("transition_clearance_m", default=0.0, minimum=0.0),
     )
 
 
@@ -822,12 +866,14 @@ def _parse_initial(
     obstacles = world.compute_obstacles(0.0)
     if obstacles:
         state = robot.compute_chain_state(q[None])
-        clearances = compute_link_clearances(state, obstacles, robot.link_radius_m, range(1, robot.nq))
+        clearances = compute_link_clearances(
+            state, obstacles, robot.link_radius_m, robot.checked_link_indices, robot.checked_link_end_fractions
+        )
         minimum = float(clearances.clearance_m.min())
         if minimum <= 0.0:
             raise section.error(
                 kind,
-                "expected a configuration whose intermediate links clear the world at t = 0, "
+                "expected a configuration whose checked links clear the world at t = 0, "
                 f"got clearance {minimum:.3g} m",
             )
     return q

@@ -28,11 +28,14 @@ Limits (enforced, and counted so that results can report them):
   clipped joint-steps) and the actuator velocity of a clipped joint is zeroed if it points into
   the limit.
 
-Collisions. After every step, each intermediate link 1..n−1 (a capsule of ``link_radius_m``) is
-checked against every primitive the world holds at the new time with
+Collisions. After every step, each checked link (a capsule of ``link_radius_m``) is checked
+against every primitive the world holds at the new time with
 :func:`~avoidman_ros.core.potential.compute_link_clearances`; a signed clearance ≤ 0 is a
-:class:`CollisionEvent`. The last link carries the hand, which touches the working object by
-design (ALGORITHMS §"Notation"). Everything is deterministic.
+:class:`CollisionEvent`. The checked links are the intermediate links 1..n−1 and the last link
+n, which carries the hand, shortened at its hand end by ``robot.tip_allowance_m``
+(:attr:`~avoidman_ros.core.robot.Robot.checked_link_indices`): the tool's end touches the
+working object by design (ALGORITHMS §"Notation"), the rest of the link must not. With an
+allowance of at least the link's length link n is not checked. Everything is deterministic.
 """
 
 from __future__ import annotations
@@ -77,7 +80,7 @@ class CollisionEvent:
 
     Attributes:
         time_s: Time of the state that collides, s.
-        link: Link index (1-based, 1..n−1; link i is the segment P[i-1]–P[i]).
+        link: Link index (1-based, one of the checked links; link i is the segment P[i-1]–P[i]).
         obstacle_index: Index into ``world.compute_obstacles(time_s)``.
         depth_m: Penetration depth, −clearance ≥ 0, m.
         obstacle_id: Stable id from ``world.compute_obstacle_ids`` if the world has it.
@@ -102,8 +105,8 @@ class StepResult:
         speed_limited: Joints whose command was clipped, (n,) bool.
         joint_limited: Joints clipped to a position limit, (n,) bool.
         collisions: Collision events of this step.
-        min_clearance_m: Smallest clearance of each intermediate link 1..n−1 over the primitives
-            present, (n−1,), m; +inf where there is none. None from a step made with
+        min_clearance_m: Smallest clearance of each checked link over the primitives
+            present, (L,), m; +inf where there is none. None from a step made with
             ``check_contacts=False`` (not checked yet).
     """
 
@@ -177,7 +180,8 @@ class KinematicSimulator:
         self._lower = np.asarray(robot.lower_limits_rad, dtype=float)
         self._upper = np.asarray(robot.upper_limits_rad, dtype=float)
         self._speed_limits = np.asarray(robot.velocity_limits_rad_s, dtype=float)
-        self._links = tuple(range(1, robot.nq))
+        self._links = robot.checked_link_indices
+        self._link_end_fractions = robot.checked_link_end_fractions
         self._lower_list: list[float] = self._lower.tolist()
         self._upper_list: list[float] = self._upper.tolist()
         self._speed_limit_list: list[float] = self._speed_limits.tolist()
@@ -186,7 +190,7 @@ class KinematicSimulator:
 
     @property
     def link_indices(self) -> tuple[int, ...]:
-        """The links the collision check covers, 1-based: the intermediate links 1..n−1."""
+        """The links the collision check covers, 1-based: :attr:`Robot.checked_link_indices`."""
         return self._links
 
     def reset(self, q0: np.ndarray, t0: float = 0.0, velocity0: np.ndarray | None = None) -> None:
@@ -301,20 +305,23 @@ class KinematicSimulator:
         )
 
     def compute_contacts(self, q: np.ndarray, time_s: float) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
-        """Collisions of the intermediate links with the world at t, and per-link min clearance.
+        """Collisions of the checked links with the world at t, and per-link min clearance.
 
         Args:
             q: Joint angles, (n,), rad.
             time_s: Time at which the world is queried, s.
 
         Returns:
-            ``(events, min_clearance (n−1,) m)``; no world or no primitives gives no events and +inf.
+            ``(events, min_clearance (L,) m)`` over :attr:`link_indices`; no world or no primitives
+            gives no events and +inf.
         """
         obstacles = () if self.world is None else tuple(self.world.compute_obstacles(time_s))
         if not obstacles:
             return (), np.full(len(self._links), np.inf)
         state = self.robot.compute_chain_state(np.asarray(q, dtype=float)[None, :])
-        clearances = compute_link_clearances(state, self._obstacle_set_for(obstacles), self.link_radius_m, self._links)
+        clearances = compute_link_clearances(
+            state, self._obstacle_set_for(obstacles), self.link_radius_m, self._links, self._link_end_fractions
+        )
         return self.compute_contacts_from_clearances(clearances.clearance_m[0], time_s)
 
     def _obstacle_set_for(self, obstacles: tuple[Primitive, ...]) -> ObstacleSet:
@@ -332,14 +339,14 @@ class KinematicSimulator:
         """Record the collisions of a step made with ``check_contacts=False``.
 
         Args:
-            clearance_m: Clearances of the intermediate links 1..n−1 (rows, in order) to the
+            clearance_m: Clearances of the checked links :attr:`link_indices` (rows, in order) to the
                 primitives ``world.compute_obstacles(time_s)`` (columns), with this simulator's
-                link radius, (n−1, K) m: what :meth:`compute_contacts` computes.
+                link radius, (L, K) m: what :meth:`compute_contacts` computes.
             time_s: The step's new time, s.
-            min_clearance_m: ``clearance_m.min(axis=1)`` if the caller has it (n−1,) m (kept).
+            min_clearance_m: ``clearance_m.min(axis=1)`` if the caller has it (L,) m (kept).
 
         Returns:
-            ``(events, min_clearance (n−1,) m)`` as :meth:`compute_contacts`; the events are
+            ``(events, min_clearance (L,) m)`` as :meth:`compute_contacts`; the events are
             appended to :attr:`collision_events`.
         """
         events, min_clearance = self.compute_contacts_from_clearances(clearance_m, time_s, min_clearance_m)
@@ -349,7 +356,7 @@ class KinematicSimulator:
     def compute_contacts_from_clearances(
         self, clearance: np.ndarray, time_s: float, min_clearance_m: np.ndarray | None = None
     ) -> tuple[tuple[CollisionEvent, ...], np.ndarray]:
-        """The events and per-link minimum of :meth:`compute_contacts` from its clearances (n−1, K).
+        """The events and per-link minimum of :meth:`compute_contacts` from its clearances (L, K).
 
         ``min_clearance_m``, if given, is ``clearance.min(axis=1)``, returned as that minimum.
         """

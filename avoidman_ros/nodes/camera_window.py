@@ -41,7 +41,7 @@ class CameraWindowNode(Node):
         scenario = self.settings.scenario
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
-        self.stage = MeasurementStage(scenario, self.robot, self.parameters, self.settings.seed)
+        self.stage = MeasurementStage(scenario, self.robot, self.parameters, self.settings.seed, self.settings.mode)
         self.targets_publisher = self.create_publisher(Path, graph.CAMERA_TARGETS, graph.STREAM_QOS)
         self.obstacles_publisher = self.create_publisher(MarkerArray, graph.CAMERA_OBSTACLES, graph.STREAM_QOS)
         self.window_publisher = self.create_publisher(MarkerArray, graph.CAMERA_WINDOW, graph.STREAM_QOS)
@@ -81,8 +81,10 @@ class CameraWindowNode(Node):
         q = np.array(message.position, dtype=float)
         measurement = self.stage.compute(time_s, q)
         current = encoding.round_trip_target(self.settings.scenario.trajectory.compute_target(time_s))
-        future_ns = [encoding.time_to_nanoseconds(t) for t in measurement.future_times_s]
-        path = messages.serialized_target_path(stamp_ns, current, future_ns, measurement.future_targets)
+        samples = self.stage.path_samples_per_preview
+        path_ns = [stamp_ns + encoding.time_to_nanoseconds(self.parameters.preview_time_s * j / samples)
+                   for j in range(1, len(measurement.path_targets) + 1)]
+        path = messages.serialized_target_path(stamp_ns, current, path_ns, measurement.path_targets)
         obstacles = self._obstacle_markers(stamp_ns, measurement.seen_obstacles)
         # The planner and the controller wait for these two; the window is for the recorder.
         self.targets_publisher.publish(path)

@@ -99,10 +99,11 @@ def target_from_pose(message: PoseStamped) -> HandTarget:
 
 
 def target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int], future: Sequence[HandTarget | None]) -> Path:
-    """nav_msgs/Path of what the camera sees: pose 0 is r_d(t), then each visible r_d(t_i*).
+    """nav_msgs/Path of what the camera sees: pose 0 is r_d(t), then each visible path sample.
 
-    Each pose's stamp is its time t or t_i*; a future target outside the window is absent, so its
-    index i is recovered from the stamp (t_i* − t = i·t̂).
+    The samples are r_d at t + j·t̂/M, j = 1..pM (M = 1: the future targets r_d(t_i*) alone).
+    Each pose's stamp is its time; a sample outside the window is absent, so its index j is
+    recovered from the stamp (:func:`parse_target_path`).
     """
     poses = [pose_stamped(time_ns, current)]
     for stamp_ns, target in zip(future_times_ns, future):
@@ -111,18 +112,28 @@ def target_path(time_ns: int, current: HandTarget, future_times_ns: Sequence[int
     return Path(header=header(time_ns), poses=poses)
 
 
-def parse_target_path(message: Path, preview_time_s: float, preview_count: int) -> tuple[HandTarget, list[HandTarget | None]]:
-    """Inverse of :func:`target_path`: the current target and the p future ones (None where absent)."""
+def parse_target_path(
+    message: Path, preview_time_s: float, preview_count: int, samples_per_preview: int = 1
+) -> tuple[HandTarget, list[HandTarget | None], list[HandTarget | None]]:
+    """Inverse of :func:`target_path`: the current target, the p future ones and the pM path samples.
+
+    A pose whose stamp is not t + j·t̂/M for an integer j in 1..pM is ignored (a reader with a
+    smaller M skips the samples between its own), None where a sample is absent. The future
+    targets are the samples j = iM.
+    """
     if not message.poses:
         raise ValueError("target path has no current pose")
     time_ns = time_nanoseconds(message.header.stamp)
     current = target_from_pose(message.poses[0])
-    future: list[HandTarget | None] = [None] * preview_count
+    count = preview_count * samples_per_preview
+    path: list[HandTarget | None] = [None] * count
+    spacing_s = preview_time_s / samples_per_preview
     for pose in message.poses[1:]:
-        index = round((time_nanoseconds(pose.header.stamp) - time_ns) * 1e-9 / preview_time_s)
-        if 1 <= index <= preview_count:
-            future[index - 1] = target_from_pose(pose)
-    return current, future
+        position = (time_nanoseconds(pose.header.stamp) - time_ns) * 1e-9 / spacing_s
+        index = round(position)
+        if 1 <= index <= count and abs(position - index) < 1e-6:
+            path[index - 1] = target_from_pose(pose)
+    return current, path[samples_per_preview - 1 :: samples_per_preview], path
 
 
 # Obstacles ---------------------------------------------------------------------------------

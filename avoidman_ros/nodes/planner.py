@@ -38,6 +38,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from avoidman_ros.core import encoding  # noqa: E402
 from avoidman_ros.core.camera import Measurement  # noqa: E402
 from avoidman_ros.core.episode import PlanningStage, build_controller_parameters  # noqa: E402
+from avoidman_ros.core.reachability import compute_path_samples_per_preview  # noqa: E402
 from avoidman_ros.nodes import cdr, graph, messages, validation  # noqa: E402
 
 
@@ -59,6 +60,10 @@ class PlannerNode(Node):
         self.robot = scenario.build_robot()
         self.parameters = build_controller_parameters(scenario, self.settings.mode)
         self.stage = PlanningStage(scenario, self.robot, self.settings.mode, self.settings.seed)
+        #: M: the camera's path samples per preview interval (core/reachability.py).
+        self.path_samples_per_preview = compute_path_samples_per_preview(
+            self.parameters.preview_time_s, scenario.planner.transition_step_s
+        )
         self.plan_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_IMAGINARY, graph.COMMAND_QOS)
         self.peaks_publisher = self.create_publisher(JointTrajectory, graph.PLANNER_PEAKS, graph.COMMAND_QOS)
         self.amsip_publisher = self.create_publisher(Float64MultiArray, graph.PLANNER_AMSIP, graph.COMMAND_QOS)
@@ -107,8 +112,10 @@ class PlannerNode(Node):
         if not self.validator.accept(graph.CAMERA_TARGETS, validation.check_target_path(message) or self._stamp_problem(stamp_ns)):
             return
         # Parsed here, while the camera is still writing its obstacles, not after they arrive.
-        _, future = messages.parse_target_path(message, self.parameters.preview_time_s, self.parameters.preview_count)
-        self._inputs.put("targets", stamp_ns, future)
+        _, future, path = messages.parse_target_path(
+            message, self.parameters.preview_time_s, self.parameters.preview_count, self.path_samples_per_preview
+        )
+        self._inputs.put("targets", stamp_ns, (future, path))
         self._try_plan()
 
     def _accept_obstacles(self, stamp_ns: int, primitives: tuple) -> None:
@@ -148,9 +155,11 @@ class PlannerNode(Node):
                 level, text = DiagnosticStatus.WARN, f"camera lost: last measurement ({camera_age_s:.3f} s old)"
             # A stale path's previews are indexed by its own stamp, so they stand in for the
             # current previews i = 1..p (off by at most camera_staleness_s in time).
-            future = self._last_targets[1]
+            future, path = self._last_targets[1]
             future_times = time_s + self.parameters.preview_time_s * np.arange(1, self.parameters.preview_count + 1)
-            plan = self.stage.compute(time_s, q, Measurement(time_s, future_times, future, self._last_obstacles[1]))
+            plan = self.stage.compute(
+                time_s, q, Measurement(time_s, future_times, future, self._last_obstacles[1], path_targets=path)
+            )
         if (level == DiagnosticStatus.ERROR) != self._halted:
             self._halted = level == DiagnosticStatus.ERROR
             self.get_logger().warning(f"t = {time_s:.3f} s: " + (text if self._halted else "camera back: planning again"))

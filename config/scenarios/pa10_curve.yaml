@@ -78,6 +78,8 @@ modes:
   potential: {}
   single_preview: {preview_time_s: 1.8, preview_count: 1, weights: [1.0]}
   multi_preview: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7]}
-  predictive1: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7]}
-  predictive2: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7]}
+  # prediction_form: how q-hat(t_i*) is read (docs/PREDICTIVE.md): implicit (default, stable
+  # for every kv), explicit (the seeds' backward differences, unstable above a kv limit) or task
+  predictive1: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7], prediction_form: implicit}
+  predictive2: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7], prediction_form: implicit}
   path_planning: {preview_time_s: 0.6, preview_count: 3, weights: [0.1, 0.2, 0.7]}

@@ -10,6 +10,8 @@
 # (E→F). The path lies exactly on the surface (gap r = 0): only the intermediate links 1–3 are
 # checked for avoidance (ALGORITHMS §2) and the hand link touches the object by design, so a gap
 # would change nothing for links 1–3 while making "the path follows the surface" approximate.
+# Link 4 is checked as well, short of robot.tip_allowance_m at the hand end (0.15 m by default,
+# robots.py: the tool's end that touches the surface); the feasibility figures below count links 1–3.
 #
 # Feasibility, measured before committing to the design (grid of 120 x 120 (q1, q2) over [−π, π)²
 # x both elbow branches = 28 800 cells, PlanarRedundancy + AmsipEvaluator against the three boxes,
@@ -77,7 +79,7 @@ controller:
   preview_time_s: 5.0
   preview_count: 3
   weights: [0.30, 0.65, 0.05]
-  redundancy_joints: [0, 1]     # q1, q2 (000 §VI)
+  redundancy_joints: [0, 1, 2, 3]  # all joints: 000 eq.24-25 write K_v = diag(k_v1 ... k_vn) (001 eq.8's q1, q2 is the PA10's)
 planner:
   population_size: 64
   generations_per_period: 1
@@ -92,6 +94,8 @@ modes:
   potential: {}
   single_preview: {preview_time_s: 10.0, preview_count: 1, weights: [1.0]}          # 000 §VII-A
   multi_preview: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05]} # 000 §VII-C
-  predictive1: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05]}
-  predictive2: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05]}
+  # prediction_form: how q-hat(t_i*) is read (docs/PREDICTIVE.md): implicit (default, stable
+  # for every kv), explicit (the seeds' backward differences, unstable above a kv limit) or task
+  predictive1: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05], prediction_form: implicit}
+  predictive2: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05], prediction_form: implicit}
   path_planning: {preview_time_s: 5.0, preview_count: 3, weights: [0.30, 0.65, 0.05]} # 000 §VII-B, p = ∞ offline
