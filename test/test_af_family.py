@@ -132,8 +132,10 @@ def test_surface_boxes_of_a_square_pocket():
 @pytest.mark.parametrize("study", ["gain_sensitivity_planar", "gain_sensitivity_pa10"])
 def test_gain_studies_sweep_keys_that_take_effect(study):
     raw = yaml.safe_load((EXPERIMENTS / f"{study}.yaml").read_text())
-    assert raw["grid"] == {"controller.kv": [0.25, 0.5, 1.0, 2.0, 4.0], "potential.gain": [0.01, 0.1, 1.0]}
-    assert raw["seeds"] == [0, 1, 2, 3]
+    assert {key: raw["grid"][key] for key in ("controller.kv", "potential.gain")} == {
+        "controller.kv": [0.25, 0.5, 1.0, 2.0, 4.0], "potential.gain": [0.01, 0.1, 1.0]
+    }
+    assert len(raw["seeds"]) >= 3
     for entry in raw["scenarios"]:
         scenario = load_scenario(entry["scenario"], ["controller.kv=3.0", "potential.gain=0.7"])
         assert scenario.potential.gain == 0.7

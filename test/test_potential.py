@@ -326,3 +326,39 @@ def test_shortened_last_link_clearance_equals_coal(pa10, planar4_long):
                     assert clearances.clearance_m[b, -1, k] == pytest.approx(distance, abs=1e-9)
                     compared += 1
         assert compared > 30
+
+
+def test_the_hand_link_is_checked_for_contact_but_carries_no_potential():
+    """ObstaclePotential.for_robot: U and ∂U/∂q are those of links 1..n−1 alone (the seeds'
+    potential spaces), while the clearances and the contact depth include link n short of its
+    tip allowance; a box touched by link n only gives U = 0 and a positive depth."""
+    from avoidman_ros.core.geometry import Box
+    from avoidman_ros.core.robots import load_robot
+
+    robot = load_robot("planar4_100")  # tip allowance 0.15 m
+    q = np.array([0.0, 0.0, 0.0, 0.0])  # stretched along x: link 4 spans x in [3, 4]
+    box = Box(np.array([3.5, 0.0, 0.0]), np.array([0.05, 0.05, 0.5]))  # across link 4 only
+    firas = FirasPotential(gain=1e-2, influence_distance_m=0.3)
+    full = ObstaclePotential.for_robot(robot, (box,), firas)
+    intermediate = ObstaclePotential((box,), firas, robot.link_radius_m, range(1, robot.nq))
+    assert full.link_indices == (1, 2, 3, 4) and full.potential_link_weights.tolist() == [1.0, 1.0, 1.0, 0.0]
+    state = robot.compute_chain_state(q[None])
+    clearances = full.compute_clearances(state)
+    # Link 4 passes through the box (depth: the link radius plus the 0.1 m of segment inside it).
+    assert clearances.minimum_per_link()[0, 3] < 0.0
+    assert full.compute_contact_depth(clearances)[0] == pytest.approx(0.05 + 0.1, abs=1e-9)
+    # Link 3 ends at x = 3, 0.45 m from the box: beyond ρ₀, so U = 0 for both potentials.
+    assert full.compute_potential(clearances)[0] == 0.0
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(-np.pi, np.pi, size=(50, 4)):
+        state = robot.compute_chain_state(q[None])
+        jacobians = robot.kinematics.compute_link_point_jacobians(state)
+        np.testing.assert_allclose(
+            full.compute_potential(full.compute_clearances(state)),
+            intermediate.compute_potential(intermediate.compute_clearances(state)), rtol=1e-12, atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            full.compute_potential_gradient(full.compute_clearances(state), jacobians),
+            intermediate.compute_potential_gradient(intermediate.compute_clearances(state), jacobians),
+            rtol=1e-12, atol=1e-12,
+        )

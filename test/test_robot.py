@@ -161,13 +161,15 @@ def test_tip_allowance_defaults_validation_and_checked_links():
     short = load_robot("pa10", tool_length_m=0.0)
     assert short.tip_allowance_m == pytest.approx(0.07) and short.checked_link_indices == tuple(range(1, 7))
     assert load_robot("planar4_100", tip_allowance_m=0.0).checked_link_end_fractions[-1] == 1.0
-    for bad in (-0.01, 1.0, 2.0):
-        with pytest.raises(ValueError, match="tip_allowance_m must be >= 0 and < the last link's length 1 m"):
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(ValueError, match="tip_allowance_m must be a finite number >= 0"):
             load_robot("planar4_100", tip_allowance_m=bad)
+    for whole in (1.0, 2.0):  # the whole last link: unchecked, the seeds' intermediate links only
+        assert load_robot("planar4_100", tip_allowance_m=whole).checked_link_indices == (1, 2, 3)
     scenario = load_scenario("planar_af", ["robot.tip_allowance_m=0.25"])
     assert scenario.tip_allowance_m == 0.25 and scenario.build_robot().tip_allowance_m == 0.25
+    assert load_scenario("planar_af", ["robot.tip_allowance_m=1.0"]).build_robot().checked_link_indices == (1, 2, 3)
     for bad, message in (("-0.1", "expected a number >= 0, got -0.1"),
-                         ("1.0", "expected a number >= 0 and < the last link's length 1 m, got 1"),
                          ("near", "expected a finite number")):
         with pytest.raises(ConfigurationError) as caught:
             load_scenario("planar_af", [f"robot.tip_allowance_m={bad}"])

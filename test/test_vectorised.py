@@ -177,9 +177,10 @@ def test_potential_controller_equals_the_full_clearance_gradient(pa10):
     obstacles = _scene(pa10)
     parameters = ControllerParameters(potential_gain=1e-3, influence_distance_m=0.1, joint_limit_gain=0.0)
     controller = PotentialController(pa10, parameters)
-    # The controller's links: 1..6 and link 7 short of the tip allowance.
+    # The controller's links: 1..6 under the potential, link 7 short of the tip allowance for contact only.
     reference = ObstaclePotential(
-        obstacles, controller.firas, pa10.link_radius_m, range(1, 8), pa10.checked_link_end_fractions
+        obstacles, controller.firas, pa10.link_radius_m, range(1, 8), pa10.checked_link_end_fractions,
+        potential_links=range(1, 7),
     )
     for q in random_configurations(pa10, 20, seed=13):
         position, _ = pa10.compute_hand_pose(q)

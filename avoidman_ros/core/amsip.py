@@ -7,7 +7,9 @@ links and the hand link short of its tip allowance) touches or penetrates an obs
 the FIRAS gain, and deeper penetration scores lower. The depth is summed over links × objects
 (depth = max(0, −ρ_link,object), ρ to an object being the minimum over its primitives as in
 :mod:`~avoidman_ros.core.potential`), so an object described by more primitives does not count
-twice. AMSI E stays over the intermediate links 1..n−1 (000 eq.21). Away from contact S = E + U exactly; since
+twice. AMSI E and the potential U stay over the intermediate links 1..n−1 (000 eq.21–22; the hand
+link is checked for contact only, :meth:`~avoidman_ros.core.potential.ObstaclePotential.for_robot`).
+Away from contact S = E + U exactly; since
 U → −∞ as ρ → 0⁺ (bounded only by the linear floor of
 :class:`~avoidman_ros.core.potential.FirasPotential`), S also falls below zero before contact.
 """
@@ -162,7 +164,8 @@ class AmsipEvaluator:
                 avoidance._QR_SUSPICION_RATIO, potential_model._checked_links(self.robot.nq),
                 potential_model.link_end_fractions, obstacle_set._packed_kinds, obstacle_set._packed_rows,
                 potential_model.object_labels, potential_model.object_count, potential_model.link_radius_m,
-                potential_model.near_cutoff_m, 0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m,
+                potential_model.near_cutoff_m, potential_model.potential_link_weights, 0.5 * firas.gain, -firas.gain,
+                1.0 / firas.influence_distance_m,
                 firas.influence_distance_m, firas.floor_distance_m, self.link_weights, amsip,
             )
             if done:
@@ -224,7 +227,7 @@ class AmsipEvaluator:
             state.joint_origins_m, state.hand_position_m, links, potential_model.link_end_fractions,
             obstacle_set._packed_kinds, obstacle_set._packed_rows, potential_model.object_labels,
             potential_model.object_count, potential_model.link_radius_m,
-            math.inf if exact_clearances else potential_model.near_cutoff_m,
+            math.inf if exact_clearances else potential_model.near_cutoff_m, potential_model.potential_link_weights,
             0.5 * firas.gain, -firas.gain, 1.0 / firas.influence_distance_m, firas.influence_distance_m,
             firas.floor_distance_m, self.link_weights, barrier, self.joint_limit_barrier is not None,
             ranks, volumes, manipulability, fallback, clearance, fraction, gradient, inside, link_length, scalars,
@@ -333,7 +336,7 @@ def _generic_ranks(robot: Robot, sample_count: int = 32) -> np.ndarray:
 @kernel_calling(avoidance, segment_kernels, compiled, obstacle_objects)
 def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, ball_volumes, rank_tolerance,
               suspicion_ratio, origins, hand_position, links, end_fractions, kinds, rows, labels, object_count,
-              radius_m, cutoff_m, half_gain,
+              radius_m, cutoff_m, potential_weights, half_gain,
               negative_gain, inverse_influence, influence_m, floor_m, weights, barrier, use_barrier,
               ranks, volumes, manipulability, fallback, clearance, fraction, gradient, inside, link_length, scalars):
     """Everything of :meth:`AmsipEvaluator.compute_batch` after the kinematics, one configuration at a time.
@@ -386,7 +389,7 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
                 if rho < floor_m:
                     slope = negative_gain * excess / (clipped * clipped)
                     value = value + slope * (rho - floor_m)
-                energies[pair] = value
+                energies[pair] = value * potential_weights[pair // object_count]  # link n: contact only
             else:
                 energies[pair] = 0.0
             depths[pair] = -rho if -rho > 0.0 or math.isnan(rho) else 0.0
@@ -420,7 +423,7 @@ def _evaluate(point_jacobians, task_jacobians, workspace_dimension, nominal, bal
 @kernel_calling(avoidance, segment_kernels, compiled, kinematics, obstacle_objects)
 def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, ball_volumes, rank_tolerance,
                    suspicion_ratio, links, end_fractions, kinds, rows, labels, object_count, radius_m, cutoff_m,
-                   half_gain, negative_gain,
+                   potential_weights, half_gain, negative_gain,
                    inverse_influence, influence_m, floor_m, weights, amsip):
     """:meth:`AmsipEvaluator.compute_amsip_where` of a planar arm: gather, kinematics, :func:`_evaluate`.
 
@@ -465,8 +468,8 @@ def _evaluate_rows(q, selected, constant, cosine, sine, hand, axes, nominal, bal
     scalars = np.empty((6, count))
     fallback_count = _evaluate(
         jacobians, jacobians[:, joints, :2, :], 2, nominal, ball_volumes, rank_tolerance, suspicion_ratio, origins,
-        hand_position, links, end_fractions, kinds, rows, labels, object_count, radius_m, cutoff_m, half_gain,
-        negative_gain, inverse_influence,
+        hand_position, links, end_fractions, kinds, rows, labels, object_count, radius_m, cutoff_m, potential_weights,
+        half_gain, negative_gain, inverse_influence,
         influence_m, floor_m, weights, np.zeros(0), False, ranks, volumes, manipulability, fallback, clearance,
         fraction, gradient, inside, link_length, scalars,
     )

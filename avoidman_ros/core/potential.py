@@ -19,11 +19,14 @@ exactly); inside it, ρ is the deepest single primitive's penetration, a lower b
 union's. Collision flags and per-link clearances stay per primitive (their minimum is the
 same).
 
-Links. The potential acts on the links the robot checks
+Links. The clearances cover the links the robot checks
 (:attr:`~avoidman_ros.core.robot.Robot.checked_link_indices`): the intermediate links 1..n−1
 and the hand link n shortened at its hand end by the tip allowance
-(:attr:`~avoidman_ros.core.robot.Robot.checked_link_end_fractions`), the part of the tool that
-touches the working surface by design.
+(:attr:`~avoidman_ros.core.robot.Robot.checked_link_end_fractions`, the part of the tool that
+touches the working surface by design). The FIRAS energy acts on the links of
+``potential_links``; :meth:`ObstaclePotential.for_robot` leaves link n out of it (its tool end
+is on the surface, so u would be large in every configuration and S < 0 would no longer mean
+contact) and checks it for contact only.
 
 Contact. u diverges as ρ → 0 and is undefined inside an obstacle. Below ``floor_distance_m``
 u continues along its tangent (C¹, finite, still decreasing in ρ), so a GA can rank penetrating
@@ -215,6 +218,8 @@ class ObstaclePotential:
         link_radius_m: Capsule radius of the links.
         link_indices: Links subject to the potential (e.g. :attr:`Robot.checked_link_indices`).
         link_end_fractions: Kept fraction of each of those links from ``P[i-1]``, (L,).
+        potential_link_weights: 1.0 for the links whose FIRAS energy enters U, 0.0 for those checked
+            for contact only, (L,) (:meth:`for_robot`: link n is checked for contact only).
         object_labels: Object of each primitive (:func:`~avoidman_ros.core.obstacle_objects.
             compute_object_labels`), (K,).
         object_count: Number of objects M.
@@ -227,6 +232,7 @@ class ObstaclePotential:
         link_radius_m: float,
         link_indices: Sequence[int],
         link_end_fractions: Sequence[float] | np.ndarray | None = None,
+        potential_links: Sequence[int] | None = None,
     ) -> None:
         self.obstacles: tuple[Primitive, ...] = tuple(obstacles)
         self.firas: FirasPotential = firas
@@ -239,6 +245,11 @@ class ObstaclePotential:
             raise ValueError(f"link indices must be >= 1, got {list(self.link_indices)}")
         self._last_link: int = int(self._link_array.max()) if self._link_array.size else 0
         self.link_end_fractions: np.ndarray = _check_end_fractions(link_end_fractions, len(self.link_indices))
+        subject = self.link_indices if potential_links is None else tuple(int(i) for i in potential_links)
+        if not set(subject) <= set(self.link_indices):
+            raise ValueError(f"potential_links {list(subject)} must be among the link indices {list(self.link_indices)}")
+        self.potential_link_weights: np.ndarray = np.array([1.0 if i in subject else 0.0 for i in self.link_indices])
+        self.potential_link_weights.setflags(write=False)
         # Objects once per obstacle tuple (coal distances of the primitive pairs).
         self.object_labels: np.ndarray = compute_object_labels(self.obstacles)
         self.object_count: int = int(self.object_labels.max()) + 1 if self.object_labels.size else 0
@@ -251,7 +262,13 @@ class ObstaclePotential:
     def for_robot(
         cls, robot: Robot, obstacles: Sequence[Primitive], firas: FirasPotential, link_radius_m: float | None = None
     ) -> ObstaclePotential:
-        """The potential of the links ``robot`` checks (its tip allowance on link n).
+        """The potential of the links ``robot`` checks: links 1..n−1, and link n for contact only.
+
+        Link n is checked short of its tip allowance, but its FIRAS energy is not part of U: its
+        tool end touches the working surface by design, so within ρ₀ of it u(ρ) would be large
+        in every configuration (S < 0 would no longer mean contact, 000 §II); the potential
+        spaces act on the intermediate links as in the seeds (ALGORITHMS §2), and a contact of
+        link n still caps S below zero (core/amsip.py).
 
         Args:
             robot: The manipulator (:attr:`Robot.checked_link_indices`, its end fractions).
@@ -260,7 +277,8 @@ class ObstaclePotential:
             link_radius_m: Capsule radius; default the robot's.
         """
         radius = robot.link_radius_m if link_radius_m is None else float(link_radius_m)
-        return cls(obstacles, firas, radius, robot.checked_link_indices, robot.checked_link_end_fractions)
+        return cls(obstacles, firas, radius, robot.checked_link_indices, robot.checked_link_end_fractions,
+                   potential_links=range(1, robot.nq))
 
     def compute_clearances(self, state: ChainState) -> LinkClearances:
         """Closest points of every subject link to every primitive."""
@@ -338,8 +356,9 @@ class ObstaclePotential:
     def compute_potential(self, clearances: LinkClearances) -> np.ndarray:
         """U ≤ 0 for each configuration of the batch, (B,): Σ over links × objects."""
         object_clearance = self.compute_object_clearances(clearances)[0]
+        energies = self.firas.compute_value(object_clearance) * self.potential_link_weights[:, None]
         # 0.0 - x rather than -x: no "-0" in reports when nothing is near.
-        return 0.0 - np.sum(self.firas.compute_value(object_clearance), axis=(-2, -1))
+        return 0.0 - np.sum(energies, axis=(-2, -1))
 
     def compute_contact_depth(self, clearances: LinkClearances) -> np.ndarray:
         """Σ over links × objects of the penetration depth max(0, −ρ_link,object), m, (B,)."""
@@ -361,6 +380,7 @@ class ObstaclePotential:
         """
         object_clearance, object_fraction, object_gradient, closest = self.compute_object_clearances(clearances)
         _, derivative = self.firas.compute_value_and_derivative(object_clearance)  # (B, L, M)
+        derivative = derivative * self.potential_link_weights[:, None]
         inside_pairs = np.argwhere(closest < 0)
         gradient = np.empty((link_point_jacobians.shape[0], link_point_jacobians.shape[-1]))
         _accumulate_potential_gradient(

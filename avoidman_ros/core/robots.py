@@ -155,11 +155,9 @@ def load_robot(
         robot.tip_allowance_m = min(spec.tip_allowance_m, last_length)
     else:
         allowance = float(tip_allowance_m)
-        if not 0.0 <= allowance < last_length:
-            raise ValueError(
-                f"tip_allowance_m must be >= 0 and < the last link's length {last_length:.6g} m, got {tip_allowance_m}"
-            )
-        robot.tip_allowance_m = allowance
+        if not (allowance >= 0.0 and np.isfinite(allowance)):
+            raise ValueError(f"tip_allowance_m must be a finite number >= 0, got {tip_allowance_m}")
+        robot.tip_allowance_m = allowance  # at or beyond the last link's length: link n unchecked
     if velocity_limits_rad_s is not None:
         limits = robot.velocity_limits_rad_s
         if limits.shape != (robot.nq,) or not np.all(limits > 0.0):

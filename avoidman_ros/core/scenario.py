@@ -434,13 +434,9 @@ def parse_scenario(raw: Mapping[str, Any], source: str, default_name: str = "sce
     robot = load_robot(robot_name, link_radius_m=link_radius, tool_length_m=tool_length)
     tip_allowance: float | None = None
     if robot_section.has("tip_allowance_m"):
+        # At or beyond the last link's length, link n is not checked at all: the seeds' own
+        # definition, avoidance for the intermediate links 1..n-1 only (ALGORITHMS §2).
         tip_allowance = robot_section.number("tip_allowance_m", minimum=0.0)
-        last_length = float(robot.link_lengths_m[-1])
-        if not tip_allowance < last_length:
-            raise robot_section.error(
-                "tip_allowance_m",
-                f"expected a number >= 0 and < the last link's length {last_length:g} m, got {tip_allowance:g}",
-            )
         robot.tip_allowance_m = tip_allowance
 
     trajectory = _parse_trajectory(top.section("trajectory"), robot)

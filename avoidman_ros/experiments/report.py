@@ -164,6 +164,31 @@ def metrics_table(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[str]:
     )  # fmt: skip
 
 
+def prediction_table(study: Study, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Per (variant, mode) with predictions: RMS prediction error per horizon against holding q (rad)."""
+    by_pair = _group(rows, lambda row: (row["variant"], row["mode_label"]))
+    body = []
+    for variant in study.variants:
+        for mode in study.modes:
+            group = [row for row in by_pair.get((variant.name, mode.label), []) if row.get("prediction_error_rms_rad")]
+            if not group:
+                continue
+            cells = []
+            for i in range(len(group[0]["prediction_error_rms_rad"])):
+                predicted = [row["prediction_error_rms_rad"][i] for row in group]
+                held = [row["hold_error_rms_rad"][i] for row in group]
+                sd = statistics.stdev(predicted) if len(predicted) > 1 else math.nan
+                cells.append(f"{statistics.fmean(predicted):.3g} ± {_number(sd, '.2g')} / {statistics.fmean(held):.3g}")
+            body.append([variant.name, mode.label, str(len(group)), *cells])
+    if not body:
+        return []
+    horizons = max(len(row) for row in body) - 3
+    return _table(
+        ["variant", "mode", "runs", *[f"i = {i + 1}: predicted ± sd / held q" for i in range(horizons)]],
+        body,
+    )
+
+
 def _pair_key(row: Mapping[str, Any]) -> tuple:
     # A comparison pairs runs of the same variant, grid point and seed.
     return (row["variant"], canonical_json(row["grid"]), row["seed"])
@@ -331,6 +356,11 @@ def plot_sensitivity(study: Study, rows: Sequence[Mapping[str, Any]], key: str, 
 # ==============================================================================================
 
 
+def _own_seeds_text(study: Study) -> str:
+    own = [f"{mode.label} {len(mode.seeds)}" for mode in study.modes if mode.seeds is not None]
+    return f"; seeds of the modes that set their own: {', '.join(own)}" if own else ""
+
+
 def write_report(
     study: Study,
     runs: Sequence[StudyRun],
@@ -358,7 +388,8 @@ def write_report(
         lines += [study.description.strip(), ""]
     lines += [
         f"{counts.total} runs ({len(study.variants)} variants x {len(study.modes)} modes x {grid_point_count} grid points"
-        f" x {len(study.seeds)} seeds): {counts.cached} from the cache, {counts.executed} episodes executed now"
+        f" x {len(study.seeds)} seeds{_own_seeds_text(study)}): {counts.cached} from the cache,"
+        f" {counts.executed} episodes executed now"
         + (f", {counts.failed} failed (not in the tables)" if counts.failed else "")
         + ". Every run's summary is a line of `results.jsonl`.",
         "",
@@ -394,6 +425,17 @@ def write_report(
             "Pairs are runs of the same variant, grid point and seed.",
             "",
             *comparison_table(study, rows),
+            "",
+        ]
+    predictions = prediction_table(study, rows)
+    if predictions:
+        lines += [
+            "## Prediction error",
+            "",
+            "RMS over the steps of each run of ‖q̂_i(t) − q(t + i t̂)‖ in rad, mean ± sd over runs, beside the same",
+            "error of the prediction that holds the arm still, q̂_i(t) = q(t) (`core/prediction_error.py`).",
+            "",
+            *predictions,
             "",
         ]
     if study.grid:

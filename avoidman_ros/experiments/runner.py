@@ -43,12 +43,29 @@ class ClusterSettings:
 
 
 def execute_run(run: StudyRun) -> dict:
-    """Load the run's scenario with its overrides and run the episode; its summary (JSON-ready)."""
+    """Load the run's scenario with its overrides and run the episode; its summary (JSON-ready).
+
+    Modes that predict the arm (predictive1/2) also get ``prediction_error_rms_rad`` and
+    ``hold_error_rms_rad`` per horizon i (:mod:`avoidman_ros.core.prediction_error`).
+    """
     # Imported here: a worker process pays for pinocchio and numba only when it gets a task.
-    from avoidman_ros.core.episode import run_episode
+    from avoidman_ros.core.episode import build_controller_parameters, run_episode
+    from avoidman_ros.core.prediction_error import compute_prediction_errors
     from avoidman_ros.core.scenario import load_scenario
 
-    return run_episode(load_scenario(run.scenario, list(run.overrides)), run.mode, run.seed).summary
+    scenario = load_scenario(run.scenario, list(run.overrides))
+    result = run_episode(scenario, run.mode, run.seed)
+    summary = dict(result.summary)
+    errors = compute_prediction_errors(
+        result.trace.configurations,
+        result.trace.predictions,
+        build_controller_parameters(scenario, run.mode).preview_time_s,
+        scenario.simulation.step_s,
+    )
+    if errors is not None:
+        summary["prediction_error_rms_rad"] = errors.prediction_rms_rad.tolist()
+        summary["hold_error_rms_rad"] = errors.hold_rms_rad.tolist()
+    return summary
 
 
 def run_serial(

@@ -12,17 +12,20 @@
 # potential.gain = 0.01 and -27.3 at 1 (U is part of S, so AMSIP values are comparable only at one η).
 name: gain_sensitivity_planar
 description: >-
-  planar_af, single preview (t̂ = 10 s) and three previews (t̂ = 5 s, k = 0.30/0.65/0.05):
-  K_v (controller.kv) in {0.25, 0.5, 1, 2, 4} 1/s x η (potential.gain) in {0.01, 0.1, 1}, 4 seeds.
+  planar_af from its elbow branch 0 (both branches are in seed000_af_family), single preview (t̂ = 10 s) and three previews (t̂ = 5 s,
+  k = 0.30/0.65/0.05): K_v (controller.kv) in {0.25, 0.5, 1, 2, 4} 1/s x η (potential.gain) in
+  {0.01, 0.1, 1} x the hand link checked short of 0.15 m or not at all (the seeds' intermediate
+  links only), 3 seeds.
 scenarios:
-  - {name: planar_af, scenario: planar_af}
+  - {name: planar_af_b0, scenario: planar_af, set: {initial.branch: 0}}
 modes:
   - single_preview
   - multi_preview
-seeds: [0, 1, 2, 3]
+seeds: [0, 1, 2]
 grid:
   controller.kv: [0.25, 0.5, 1.0, 2.0, 4.0]
   potential.gain: [0.01, 0.1, 1.0]
+  robot.tip_allowance_m: [0.15, 1.0]   # hand link checked short of 0.15 m / intermediate links only (the seeds')
 comparisons:
   - {first: multi_preview, second: single_preview, metric: amsip_mean}
   - {first: multi_preview, second: single_preview, metric: min_clearance}

@@ -415,6 +415,11 @@ modes:
   - {label: path_planning, mode: path_planning, seeds: [0]}   # 000 §VII-B
   - {label: potential, mode: potential, seeds: [0]}
 seeds: [0, 1, 2, 3]
+# Two definitions of what must stay clear: the hand link checked short of its 0.15 m tip allowance
+# (the project's default), and the seeds' own, intermediate links 1-3 only (allowance = the whole
+# 1 m link, ALGORITHMS §2).
+grid:
+  robot.tip_allowance_m: [0.15, 1.0]
 comparisons:
   - {first: multi_preview, second: single_preview, metric: amsip_mean}
   - {first: multi_preview, second: single_preview, metric: min_clearance}
