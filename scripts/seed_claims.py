@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The seeds' claims, measured: the README's table from the committed studies' ``results.jsonl``.
 
-Usage: python3 scripts/seed_claims.py [--studies docs/studies]
+Usage: .venv/bin/python scripts/seed_claims.py [--studies docs/studies]
 
 Reads ``seed000_af_family``, ``gain_sensitivity_planar``, ``seed001_002_pa10`` and
 ``gain_sensitivity_pa10`` (whichever exist) and prints markdown: per claim, where it was measured,
@@ -55,6 +55,17 @@ def family_lines(rows: list[dict]) -> list[str]:
             f"the reverse: {fraction(round(comparison.only_first_collides.estimate * pairs), pairs)} | "
             f"{'holds' if comparison.only_second_collides.low > comparison.only_first_collides.high else 'does not hold' if comparison.only_first_collides.low > comparison.only_second_collides.high else 'not distinguishable'} |"
         )
+        amsip = {(r["variant"], r["mode_label"], r["seed"]): r["amsip_mean"] for r in group if not r["collided"]}
+        differences = [amsip[(v, "multi_preview", s)] - amsip[(v, "single_preview", s)] for v in variants for s in seeds
+                       if (v, "multi_preview", s) in amsip and (v, "single_preview", s) in amsip]
+        if differences:
+            interval = mean_interval(differences)
+            verdict = "holds" if interval.low > 0 else "does not hold" if interval.high < 0 else "not distinguishable"
+            lines.append(
+                f"| 000 §VII-C: three-preview keeps a higher mean AMSIP than single-preview ({shaft}) | "
+                f"`seed000_af_family`, pairs where neither collides | paired difference {interval.estimate:.3g} "
+                f"[{interval.low:.3g}, {interval.high:.3g}] over {len(differences)} pairs | {verdict} |"
+            )
         holds = []
         for variant in variants:
             single_runs = [outcome[(variant, "single_preview", s)] for s in seeds if (variant, "single_preview", s) in outcome]

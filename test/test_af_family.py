@@ -41,7 +41,12 @@ def _vertices(scenario) -> np.ndarray:
 
 def test_family_has_the_required_members():
     assert len(VARIANTS) == len(FAMILY["scenarios"]) >= 12
-    assert "set" not in VARIANTS["pocket_square_b1"] and VARIANTS["pocket_square_b1"]["scenario"] == "planar_af"
+    # The shipped planar_af is the family's member pocket_60_b0 (with the seeds' definition of
+    # what must stay clear, which the family sweeps with its grid).
+    shipped = load_scenario("planar_af")
+    member = load_variant(VARIANTS["pocket_60_b0"])
+    assert shipped.raw["world"] == member.raw["world"] and shipped.raw["trajectory"] == member.raw["trajectory"]
+    assert shipped.raw["initial"] == member.raw["initial"] and shipped.build_robot().checked_link_indices == (1, 2, 3)
     branches = {(entry.get("set") or {}).get("initial.branch", 1) for entry in VARIANTS.values()}
     assert branches == {0, 1}
     assert FAMILY["seeds"] == [0, 1, 2, 3]

@@ -238,8 +238,10 @@ def test_clearance_plot_draws_every_intermediate_link(runs, tmp_path):
     figure = plots.plot_clearance(ordered, ["planar", "pa10"], tmp_path / "clearance.png")
     for axes, run in zip(figure.axes, ordered):
         drawn = lines_by_label(axes)
-        assert run.link_clearances_m.shape[1] == run.nq  # links 1..n−1 and link n short of its tip allowance
-        for link in range(run.nq):
+        # planar_af checks links 1..n−1 (the seeds' definition); the PA10 link n too, short of its tip allowance.
+        checked = run.nq - 1 if run is runs["planar"] else run.nq
+        assert run.link_clearances_m.shape[1] == checked
+        for link in range(checked):
             (line,) = drawn[f"link {link + 1}"]
             np.testing.assert_array_equal(line.get_ydata(), [s.link_clearances_m[link] for s in run.samples])
         contact = run.link_clearances_m <= 0.0

@@ -93,7 +93,7 @@ def _scenario_case(name: str, override: str, *fragments: str, scenario: str = "p
 CASES: tuple[Case, ...] = (
     # -- avoidman-run: scenario names, files and YAML -------------------------------------------
     Case("run-unknown-scenario", "run", ("--scenario", "nope", "--mode", "local"),
-         (str(SCENARIO_DIRECTORY), "scenario: expected a scenario name (pa10_curve, pa10_straight, pa10_sudden_obstacle, planar_af)", "got 'nope'")),
+         (str(SCENARIO_DIRECTORY), "scenario: expected a scenario name (pa10_curve, pa10_straight, pa10_sudden_obstacle, planar_af, planar_af_square)", "got 'nope'")),
     Case("run-unknown-mode", "run", ("--scenario", "planar_af", "--mode", "fast"),
          ("--mode: unknown mode 'fast'", f"expected one of {MODES}")),
     Case("run-missing-file", "run", ("--scenario", "{d}/missing.yaml", "--mode", "local"),

@@ -31,7 +31,7 @@ CI_SUBSET = REPOSITORY / "config" / "experiments" / "ci_subset.yaml"
 SMALL_STUDY = {
     "name": "small",
     "scenarios": [
-        {"name": "branch_1", "scenario": "planar_af"},
+        {"name": "branch_1", "scenario": "planar_af", "set": {"initial.branch": 1}},
         {"name": "branch_0", "scenario": "planar_af", "set": {"initial.branch": 0}},
     ],
     "modes": ["local", {"label": "preview10", "mode": "single_preview", "set": {"modes.single_preview.preview_time_s": 10.0}}],

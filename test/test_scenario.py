@@ -1,6 +1,7 @@
 """Scenario files: shipped scenarios load, the seed 000 path, validation errors, --set overrides."""
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from avoidman_ros.core.scenario import (
 )
 from avoidman_ros.core.trajectory import LineSegment
 
-SHIPPED = ("pa10_curve", "pa10_straight", "pa10_sudden_obstacle", "planar_af")
+SHIPPED = ("pa10_curve", "pa10_straight", "pa10_sudden_obstacle", "planar_af", "planar_af_square")
 #: Seed 000 §VII: A = (0.10, 1.40) m.
 POINT_A = np.array([0.10, 1.40])
 
@@ -84,7 +85,11 @@ def test_planar_af_path_is_five_075_m_parts_from_a_over_50_s(planar_af):
         assert segment.duration_s == 10.0
     np.testing.assert_allclose(trajectory.start_target.position_m, [0.10, 1.40, 0.0], atol=1e-15)
     corners = trajectory.compute_positions(np.arange(0.0, 51.0, 10.0))[:, :2]
-    np.testing.assert_allclose(corners, [[0.10, 1.40], [0.85, 1.40], [0.85, 2.15], [1.60, 2.15], [1.60, 1.40], [2.35, 1.40]], atol=1e-15)
+    # The 60° pocket: B→C and D→E rise and fall at 60°, C→D is its 0.75 m ceiling.
+    rise = 0.75 * np.array([math.cos(math.pi / 3), math.sin(math.pi / 3)])
+    b, f = np.array([0.85, 1.40]), np.array([3.10, 1.40])
+    expected = [[0.10, 1.40], b, b + rise, b + rise + [0.75, 0.0], f - [0.75, 0.0], f]
+    np.testing.assert_allclose(corners, expected, atol=1e-11)
 
 
 def test_planar_af_initial_configuration_is_60_240_with_the_hand_at_a(planar_af):

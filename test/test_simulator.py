@@ -310,14 +310,14 @@ def test_allowance_of_the_whole_link_reproduces_the_intermediate_link_clearances
 
 
 def test_split_working_object_leaves_a_planar_af_episode_unchanged():
-    # The left block of planar_af as two touching boxes (one above the other), and the pocket
-    # ceiling as five: one object each, so the same potential, plans and motion.
+    # The left block of planar_af_square as two touching boxes (one above the other), and the
+    # pocket ceiling as five: one object each, so the same potential, plans and motion.
     import copy
 
     from avoidman_ros.core.episode import run_episode
     from avoidman_ros.core.scenario import load_scenario, parse_scenario
 
-    scenario = load_scenario("planar_af", ["simulation.duration_s=1.5"])
+    scenario = load_scenario("planar_af_square", ["simulation.duration_s=1.5"])
     raw = copy.deepcopy(dict(scenario.raw))
     raw["world"] = copy.deepcopy(dict(raw["world"]))
     left, ceiling, right = raw["world"]["working_object"]

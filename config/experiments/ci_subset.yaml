@@ -8,6 +8,8 @@ description: >-
 scenarios:
   - name: branch_1
     scenario: planar_af
+    set:
+      initial.branch: 1
   - name: branch_0
     scenario: planar_af
     set:

@@ -5,10 +5,9 @@
 #
 # Keys. K_v is controller.kv: pa10_curve.yaml's modes: entries set only preview_time_s,
 # preview_count and weights, so every mode inherits controller.kv (scenario.py _parse_controller).
-# η is potential.gain (FIRAS gain in S = E + U). Verified by runs (predictive1, seed 0, first
-# 5 s): mean AMSIP 1.13578 at controller.kv = 0.25, 1.13633 at 4 (a small but real change);
-# 0.936 at potential.gain = 0.01 and -21.1 at 1 (AMSIP values are comparable only at one η).
-# pa10_curve.yaml's own η is 1e-3 (the PA10 registry default), below the grid's lowest 0.01.
+# η is potential.gain (FIRAS gain in S = E + U; AMSIP values are comparable only at one η).
+# The PA10 scenarios' K_v = 2 and η = 0.01 are chosen from this study (docs/SCENARIOS.md); the
+# overrides of the grid replace them in every run here.
 name: gain_sensitivity_pa10
 description: >-
   pa10_curve, multi_preview and predictive1 (t̂ = 0.6 s, k = 0.1/0.2/0.7, 002 §VI):

@@ -2,7 +2,8 @@
 # straight 0.75 m parts of 10 s each, 50 s) on the lower surface of an overhead object, gap 0
 # (as in planar_af.yaml: the path lies exactly on the surface; docs/AF_FAMILY.md).
 #
-# Objects. pocket_square_b1/_b0 use planar_af's own three boxes. Every other object is the
+# Objects. pocket_square_b1/_b0 use planar_af_square's three boxes (its object and path, no
+# overrides; planar_af is the member pocket_60_b0, chosen from this study). Every other object is the
 # union of boxes that avoidman_ros.experiments.family_check.build_surface_boxes builds from the
 # path's vertices: one box per part (face on the part, 0.6 m deep on its left = above the path),
 # the first part extended 0.7 m before A and the last 0.65 m after F (planar_af's margins), and
@@ -30,19 +31,19 @@ description: >-
   three previews (t̂ = 5 s, k = 0.30/0.65/0.05), path planning and potential, 4 seeds;
   multi_preview vs single_preview.
 scenarios:
-  # pocket_square_b1: planar_af as shipped: square 0.75 m pocket (walls at 90°), branch 1.
+  # pocket_square_b1: planar_af_square: square 0.75 m pocket (walls at 90°), branch 1.
   #   path on the surface: max |sd| = 2.2e-16 m over 2001 samples + vertices; initial q = (60, 240, -143.6, -67.4)°, links 1-3 clear by 0.484 m.
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 573 (172 b0, 401 b1);
   #   links 1-3 only tightest t = 28 s: 1671 (1190 b0, 481 b1); at A 10755 / 13665.
   - name: pocket_square_b1
-    scenario: planar_af
+    scenario: planar_af_square
     # no overrides: the shipped object and path
   # pocket_square_b0: planar_af's object and path, other elbow branch (q4 >= 0).
   #   path on the surface: max |sd| = 2.2e-16 m over 2001 samples + vertices; initial q = (60, 240, 149.1, 67.4)°, links 1-3 clear by 0.383 m.
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 573 (172 b0, 401 b1);
   #   links 1-3 only tightest t = 28 s: 1671 (1190 b0, 481 b1); at A 10755 / 13665.
   - name: pocket_square_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       initial.branch: 0
   # pocket_60_b1: pocket walls at 60° from the bottom face (chamfered, 1.50 m wide opening, 0.65 m deep).
@@ -50,7 +51,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 1146 (989 b0, 157 b1);
   #   links 1-3 only tightest t = 50 s: 1748 (1068 b0, 680 b1); at A 10748 / 13485.
   - name: pocket_60_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -74,7 +75,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 1146 (989 b0, 157 b1);
   #   links 1-3 only tightest t = 50 s: 1748 (1068 b0, 680 b1); at A 10748 / 13485.
   - name: pocket_60_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -98,7 +99,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 568 (496 b0, 72 b1);
   #   links 1-3 only tightest t = 50 s: 907 (530 b0, 377 b1); at A 10728 / 13340.
   - name: pocket_45_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -122,7 +123,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 1048 (398 b0, 650 b1);
   #   links 1-3 only tightest t = 26.5 s: 1820 (1316 b0, 504 b1); at A 10755 / 13645.
   - name: pocket_75_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -146,7 +147,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 412 (158 b0, 254 b1);
   #   links 1-3 only tightest t = 28.5 s: 1406 (1141 b0, 265 b1); at A 10394 / 13932.
   - name: pocket_square_rot_p15_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.315719752732, 1.599191082101, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.261799387799]}
@@ -170,7 +171,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 20 s: 751 (664 b0, 87 b1);
   #   links 1-3 only tightest t = 29 s: 2155 (1336 b0, 819 b1); at A 10551 / 13443.
   - name: pocket_square_rot_m15_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.16042832567, 1.780364413673, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, -0.261799387799]}
@@ -194,7 +195,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 313 (156 b0, 157 b1);
   #   links 1-3 only tightest t = 30 s: 1233 (1064 b0, 169 b1); at A 8900 / 13836.
   - name: pocket_square_rot_p30_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.353108891325, 1.484807621135, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.523598775598]}
@@ -218,7 +219,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 30 s: 914 (200 b0, 714 b1);
   #   links 1-3 only tightest t = 28.5 s: 2933 (1720 b0, 1213 b1); at A 9464 / 12871.
   - name: pocket_square_rot_m30_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.053108891325, 1.834807621135, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, -0.523598775598]}
@@ -242,7 +243,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 40 s: 305 (305 b0, 0 b1);
   #   links 1-3 only tightest t = 50 s: 369 (298 b0, 71 b1); at A 10755 / 13817.
   - name: stairs_up_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -266,7 +267,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 40 s: 305 (305 b0, 0 b1);
   #   links 1-3 only tightest t = 50 s: 369 (298 b0, 71 b1); at A 10755 / 13817.
   - name: stairs_up_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -290,7 +291,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 2290 (2129 b0, 161 b1);
   #   links 1-3 only tightest t = 50 s: 4079 (2497 b0, 1582 b1); at A 8319 / 10060.
   - name: stairs_down_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -314,7 +315,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 2290 (2129 b0, 161 b1);
   #   links 1-3 only tightest t = 50 s: 4079 (2497 b0, 1582 b1); at A 8319 / 10060.
   - name: stairs_down_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -339,7 +340,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 40 s: 750 (750 b0, 0 b1);
   #   links 1-3 only tightest t = 50 s: 1102 (971 b0, 131 b1); at A 8346 / 10087.
   - name: bump_square_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.25, 1.7, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.0]}
@@ -363,7 +364,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 635 (635 b0, 0 b1);
   #   links 1-3 only tightest t = 50 s: 1347 (890 b0, 457 b1); at A 6979 / 11597.
   - name: teeth_45_b1
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.359619407771, 1.364644660941, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.785398163397]}
@@ -387,7 +388,7 @@ scenarios:
   #   free cells / 28 800 (every 0.5 s): checked links (1-3 + hand short of its tip) tightest t = 50 s: 157 (157 b0, 0 b1);
   #   links 1-3 only tightest t = 50 s: 452 (339 b0, 113 b1); at A 8605 / 12721.
   - name: teeth_30_b0
-    scenario: planar_af
+    scenario: planar_af_square
     set:
       world.working_object:
         - {type: box, center_m: [-0.353108891325, 1.484807621135, 0.0], half_extents_m: [0.35, 0.3, 0.5], rpy_rad: [0.0, 0.0, 0.523598775598]}

@@ -50,7 +50,7 @@ camera:
   noise_std_m: 0.0
   seed: 0
 potential:
-  gain: 1.0e-3                 # FIRAS η (robots.py default for the pa10)
+  gain: 1.0e-2                 # FIRAS η, chosen by gain_sensitivity_pa10 (docs/SCENARIOS.md: with K_v = 2 both multi_preview and predictive1 clear by >= 0.056 m)
   influence_distance_m: 0.10   # ρ₀
 simulation:
   step_s: 0.03                 # 001/002: Runge–Kutta, h = 0.03 s
@@ -58,7 +58,7 @@ simulation:
   # duration_s defaults to the trajectory duration (20 s)
 controller:
   kp: 2.0
-  kv: 0.5
+  kv: 2.0                      # K_v 1/s, chosen by gain_sensitivity_pa10 (K_v = 0.25 collides, 0.5 leaves 0.014-0.033 m, >= 2 both modes 0.056-0.060 m)
   damping: 0.01
   preview_time_s: 0.6          # 002 (001: 1.2 s)
   preview_count: 3
