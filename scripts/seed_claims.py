@@ -15,7 +15,7 @@ import collections
 import json
 from pathlib import Path
 
-from avoidman_ros.experiments.statistics import compare_collisions, mean_interval, wilson_interval
+from avoidman_ros.experiments.statistics import mean_interval, wilson_interval
 
 
 def load(path: Path) -> list[dict]:
@@ -46,14 +46,16 @@ def family_lines(rows: list[dict]) -> list[str]:
         seeds = sorted({r["seed"] for r in group if r["mode_label"] == "multi_preview"})
         multi = {(v, s): outcome[(v, "multi_preview", s)] for v in variants for s in seeds if (v, "multi_preview", s) in outcome}
         single = {(v, s): outcome[(v, "single_preview", s)] for v in variants for s in seeds if (v, "single_preview", s) in outcome}
-        comparison = compare_collisions(multi, single)
-        pairs = comparison.pairs
+        pairs = sorted(multi.keys() & single.keys())
+        only_single = sum(1 for key in pairs if not multi[key] and single[key])  # multi clear, single collides
+        only_multi = sum(1 for key in pairs if multi[key] and not single[key])
+        better, worse = wilson_interval(only_single, len(pairs)), wilson_interval(only_multi, len(pairs))
+        verdict = "holds" if better.low > worse.high else "does not hold" if worse.low > better.high else "not distinguishable"
         lines.append(
             f"| 000: three-preview avoids a collision single-preview has (A→F family, {shaft}) | "
             f"`seed000_af_family`, {len(variants)} objects × {len(seeds)} seeds | "
-            f"multi clear, single collides: {fraction(round(comparison.only_second_collides.estimate * pairs), pairs)}; "
-            f"the reverse: {fraction(round(comparison.only_first_collides.estimate * pairs), pairs)} | "
-            f"{'holds' if comparison.only_second_collides.low > comparison.only_first_collides.high else 'does not hold' if comparison.only_first_collides.low > comparison.only_second_collides.high else 'not distinguishable'} |"
+            f"multi clear, single collides: {fraction(only_single, len(pairs))}; "
+            f"the reverse: {fraction(only_multi, len(pairs))} | {verdict} |"
         )
         amsip = {(r["variant"], r["mode_label"], r["seed"]): r["amsip_mean"] for r in group if not r["collided"]}
         differences = [amsip[(v, "multi_preview", s)] - amsip[(v, "single_preview", s)] for v in variants for s in seeds

@@ -239,15 +239,28 @@ class RedundancyController(abc.ABC):
         task_part, null_part, damping_squared = self.inverse.compute_command_parts(
             task.jacobian, task_command, redundancy_vector
         )
-        joint_velocity, scale = scale_to_speed_limits(task_part + null_part, self._speed_limits)
+        return self.build_output(task.error, task_part + null_part, null_part, redundancy_vector, predictions,
+                                 damping_squared)
+
+    def build_output(
+        self,
+        task_error: np.ndarray,
+        joint_velocity: np.ndarray,
+        null_part: np.ndarray,
+        redundancy_vector: np.ndarray,
+        predictions: np.ndarray | None,
+        damping_squared: float,
+    ) -> ControllerOutput:
+        """The step's output: ``joint_velocity`` (task part + null part) scaled to the speed limits."""
+        scaled, scale = scale_to_speed_limits(joint_velocity, self._speed_limits)
         return ControllerOutput(
-            joint_velocity=joint_velocity,
+            joint_velocity=scaled,
             null_space_term=null_part,
             redundancy_vector=redundancy_vector,
             predictions=predictions,
             speed_scaled=scale < 1.0,
             speed_scale=scale,
-            task_error=task.error,
+            task_error=task_error,
             damping=math.sqrt(damping_squared),
         )
 

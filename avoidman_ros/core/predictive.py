@@ -48,7 +48,6 @@ from avoidman_ros.core.controller_types import ControllerInput, ControllerOutput
 from avoidman_ros.core.controllers import PreviewController, compute_preview_weights, default_redundancy_joints
 from avoidman_ros.core.predictor import ConfigurationPredictor
 from avoidman_ros.core.robot import Robot
-from avoidman_ros.core.task_space import scale_to_speed_limits
 
 #: A stored task part counts as m steps back when its time is within this fraction of h of t − m h.
 TIME_MATCH_FRACTION = 0.25
@@ -194,17 +193,8 @@ class PredictiveController(PreviewController):
         predictions = q + np.multiply.outer(horizons, predicted_velocity)
         if acceleration is not None:
             predictions += np.multiply.outer(0.5 * horizons * horizons, acceleration)
-        joint_velocity, scale = scale_to_speed_limits(unscaled, self._speed_limits)
-        return ControllerOutput(
-            joint_velocity=joint_velocity,
-            null_space_term=null_part,
-            redundancy_vector=redundancy_vector,
-            predictions=predictions,
-            speed_scaled=scale < 1.0,
-            speed_scale=scale,
-            task_error=task.error,
-            damping=float(np.sqrt(factors.damping_squared)),
-        )
+        return self.build_output(task.error, unscaled, null_part, redundancy_vector, predictions,
+                                 float(factors.damping_squared))
 
     def estimate_task_acceleration(self, time_s: float, task_part: np.ndarray) -> np.ndarray | None:
         """q̈ ≈ (u(t) − u(t − m h)) / (t − t_past) for the second order, and remember u(t).

@@ -370,10 +370,9 @@ class HandPathMotion:
         def gap_at(fraction: float) -> float:
             k = min(int(np.searchsorted(knots, fraction, side="right")) - 1, knots.size - 2)
             local = (fraction - knots[k]) / (knots[k + 1] - knots[k])
-            position = knot_positions[k] + local * (knot_positions[k + 1] - knot_positions[k])
-            approach = knot_approaches[k] + local * (knot_approaches[k + 1] - knot_approaches[k])
-            approach = approach / max(float(np.linalg.norm(approach)), 1e-12)
-            ik_targets = self._ik_targets(np.stack([position, position]), np.stack([approach, approach]))
+            positions, approaches = interpolate_path(knot_positions[k], knot_approaches[k], knot_positions[k + 1],
+                                                     knot_approaches[k + 1], np.array([local, local]))
+            ik_targets = self._ik_targets(positions, approaches)
             parameters = np.repeat((start_parameters + fraction * step)[None], 2, axis=0)
             reference = np.repeat((start + fraction * (end - start))[None], 2, axis=0)
             q, ok = self._solve(ik_targets, parameters, np.array([branch_a, branch_b]), reference)
