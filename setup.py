@@ -27,6 +27,8 @@ CONSOLE_SCRIPTS = [
     "recorder = avoidman_ros.nodes.recorder:main",
     "player = avoidman_ros.nodes.player:main",
     "foxglove_bridge = avoidman_ros.nodes.foxglove_bridge:main",
+    # camera_window, planner, controller and simulator composed in one process.
+    "episode_container = avoidman_ros.nodes.episode_container:main",
 ]
 
 setup(

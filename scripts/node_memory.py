@@ -10,8 +10,11 @@ and file-backed pages (shared libraries, shared with every other process that ma
 1. ``rclpy + pinocchio + numpy``: the floor every node has (the bench's reference);
 2. ``+ numba``: the compiler's modules and llvmlite's library; numba also imports ``coverage``
    and ``scipy`` when they are installed (for coverage reports and BLAS), printed as it finds;
-3. ``+ node modules``: the scenario, the core and the node graph modules;
-4. ``+ kernels``: :func:`avoidman_ros.core.episode.warm_up_kernels` loads (or compiles) every
+3. ``+ one kernel called``: one small compiled kernel (the Jacobi SVD of a 2 × 2 matrix) loaded
+   from numba's cache and called: what any process that runs a compiled kernel holds at least
+   (numba sets up its CPU target, LLVM's code is paged in);
+4. ``+ node modules``: the scenario, the core and the node graph modules;
+5. ``+ kernels``: :func:`avoidman_ros.core.episode.warm_up_kernels` loads (or compiles) every
    compiled kernel the nodes run and calls each once, as a node does before announcing ready.
 """
 
@@ -52,6 +55,12 @@ def main() -> int:
     rows.append(
         (f"+ numba (imported {', '.join(found) or 'neither coverage nor scipy'})", status_mib())
     )
+    import numpy as np
+
+    from avoidman_ros.core.small_svd import compute_jacobi_svd
+
+    compute_jacobi_svd(np.eye(2))
+    rows.append(("+ one kernel called (numba's floor)", status_mib()))
     from avoidman_ros.core.episode import warm_up_kernels
     from avoidman_ros.core.scenario import load_scenario
     from avoidman_ros.nodes import graph  # noqa: F401

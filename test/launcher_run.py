@@ -22,6 +22,7 @@ import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -57,6 +58,7 @@ class LauncherRun:
         duration_s: ``simulation.duration_s`` override (episode length, sim seconds).
         environment: Extra environment variables of the launcher.
         name: File name stem of the bag and outputs.
+        arguments: Further launcher arguments (``--compose``).
     """
 
     def __init__(
@@ -70,6 +72,7 @@ class LauncherRun:
         duration_s: float,
         environment: dict[str, str] | None = None,
         name: str = "run",
+        arguments: Sequence[str] = (),
     ) -> None:
         self.bag = directory / f"{name}.mcap"
         self.summary_path = directory / f"{name}.json"
@@ -93,6 +96,7 @@ class LauncherRun:
             str(self.summary_path),
             "--timeout",
             "600",
+            *arguments,
         ]
         launcher_environment = dict(os.environ)
         launcher_environment["PYTHONPATH"] = os.pathsep.join(

@@ -437,6 +437,29 @@ def test_ratios_divide_each_figure_by_its_reference_of_the_same_run():
     assert len(ratios) == 4 + 4 + 1 + 1 + 1 + 3
 
 
+def test_the_composed_graph_has_its_own_overhead_and_a_per_node_share_of_its_memory():
+    from avoidman_ros.bench.ratios import compute_ratios
+
+    results = _ratio_results()
+    results["episodes"]["graph_lockstep_composed"] = {
+        "planar_af": {"overhead_per_step_us": 3000.0, "hops": 4}
+    }
+    results["composed_peak_rss_mib"] = {"recorder": 80.0, "episode_container": 280.0}
+    ratios = compute_ratios(results)
+    composed = ratios["graph_overhead_over_round_trips[composed]"]
+    # The separate graph's reference: 4 hops × 300 µs.
+    assert (composed["figure"], composed["reference"]) == (3000.0, 1200.0)
+    assert composed["ratio"] == pytest.approx(2.5, rel=1e-12) and composed["met"] is True
+    per_node = ratios["node_peak_rss_over_import[episode_container, per node]"]
+    # 280 MiB shared by camera_window, planner, controller and simulator, / the 100 MiB import.
+    assert per_node["figure"] == pytest.approx(70.0, rel=1e-12)
+    assert per_node["ratio"] == pytest.approx(0.7, rel=1e-12) and per_node["target"] == "≤ 2.5"
+    assert "280 MiB for its 4 nodes" in per_node["note"]
+    # The separate processes' ratios are still there, each on its own.
+    assert ratios["graph_overhead_over_round_trips"]["figure"] == 10000.0
+    assert len(ratios) == 4 + 4 + 1 + 1 + 1 + 3 + 2
+
+
 def test_a_ratio_without_its_figure_or_reference_is_not_measured():
     from avoidman_ros.bench.ratios import Ratio, compute_ratios, format_ratios
 

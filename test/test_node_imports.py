@@ -76,6 +76,8 @@ EPISODE_WORK = {
     "controller": "stages.control.compute(0.0, q, None, ())",
     "simulator": "stages.simulation.step(np.zeros_like(q))",
 }
+#: The container of the first four (``--compose``) runs all four stages.
+EPISODE_WORK["episode_container"] = "\n".join(EPISODE_WORK.values())
 
 EPISODE_PROGRAM = """
 import json, sys

@@ -50,7 +50,15 @@ PACKAGE = "avoidman_ros"
 SOURCE_FILES = ("package.xml", "setup.py", "setup.cfg")
 SOURCE_DIRECTORIES = ("resource", "avoidman_ros", "config")
 #: The node console scripts of setup.py that ``ros2 run avoidman_ros <name>`` must find.
-NODE_EXECUTABLES = ("simulator", "camera_window", "planner", "controller", "recorder", "player")
+NODE_EXECUTABLES = (
+    "simulator",
+    "camera_window",
+    "planner",
+    "controller",
+    "recorder",
+    "player",
+    "episode_container",
+)
 BUILD_TIMEOUT_S = 300.0
 #: How long camera_window may take to show up in the ROS graph with its topics (imports, scenario,
 #: discovery, and the compiled kernels: the install tree has no numba cache, so its first node

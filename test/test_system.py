@@ -1,6 +1,7 @@
 """System test: whole episodes through the real node graph, compared with the in-process runner.
 
-``avoidman-launch`` starts every node as its own process (real rclpy, real Fast DDS) inside a
+``avoidman-launch`` starts every node as its own process (real rclpy, real Fast DDS; in one case
+the four episode nodes composed in one process, ``--compose``) inside a
 private network namespace when root; the episode is recorded to MCAP. The bag must hold every
 documented topic with the right type and count, ``/clock`` must be monotonic, an independent reader
 (rosbags) must open it and parse its schemas, and the graph's summary must equal
@@ -20,7 +21,7 @@ from netns import PrivateNetwork
 from avoidman_ros.bag import (
     BagReader,  # noqa: E402  (after ros_environment setup in avoidman_ros.bag)
 )
-from avoidman_ros.cli.launch_parameters import RECORDED_TOPICS
+from avoidman_ros.cli.launch_parameters import NODE_NAMES, RECORDED_TOPICS, process_names
 from avoidman_ros.core.episode import run_episode
 from avoidman_ros.core.scenario import load_scenario
 
@@ -58,9 +59,11 @@ RUNNER_SPECIFIC_KEYS = {
 }
 
 CASES = [
-    # (scenario, mode): the planar seed-000 path with the GA planner, the PA10 with predictions.
-    ("planar_af", "multi_preview"),
-    ("pa10_straight", "predictive1"),
+    # (scenario, mode, composed): the planar seed-000 path with the GA planner, the PA10 with
+    # predictions, and the planar case again with the episode nodes composed in one process.
+    ("planar_af", "multi_preview", False),
+    ("pa10_straight", "predictive1", False),
+    ("planar_af", "multi_preview", True),
 ]
 
 
@@ -70,9 +73,13 @@ def network():
         yield private
 
 
-@pytest.fixture(scope="module", params=CASES, ids=[f"{s}-{m}" for s, m in CASES])
+@pytest.fixture(
+    scope="module",
+    params=CASES,
+    ids=[f"{s}-{m}" + ("-composed" if c else "") for s, m, c in CASES],
+)
 def graph_run(request, network, tmp_path_factory):
-    scenario, mode = request.param
+    scenario, mode, composed = request.param
     directory = tmp_path_factory.mktemp(f"{scenario}_{mode}")
     bag = directory / "run.mcap"
     summary_file = directory / "summary.json"
@@ -92,6 +99,7 @@ def graph_run(request, network, tmp_path_factory):
         str(summary_file),
         "--timeout",
         "900",
+        *(["--compose"] if composed else []),
     ]
     completed = network.run(command, capture_output=True, text=True, timeout=1000)
     assert completed.returncode == 0, completed.stderr[-2000:]
@@ -102,6 +110,7 @@ def graph_run(request, network, tmp_path_factory):
         "expected": expected,
         "mode": mode,
         "stdout": completed.stdout,
+        "processes": process_names(NODE_NAMES, composed),
     }
 
 
@@ -124,11 +133,12 @@ def test_summary_equals_the_in_process_run(graph_run):
 
 
 def test_every_node_reports_its_peak_memory(graph_run):
-    """The simulator too, although it ends by itself and takes its /proc entry with it."""
-    from avoidman_ros.cli.launch_parameters import NODE_NAMES
+    """The simulator too, although it ends by itself and takes its /proc entry with it.
 
+    Composed, the container reports one figure for its four nodes.
+    """
     peaks = graph_run["summary"]["node_peak_rss_mib"]
-    assert set(peaks) == set(NODE_NAMES)
+    assert set(peaks) == set(graph_run["processes"])
     # Every node imports rclpy and numpy (tens of MiB); none holds more than a few hundred.
     assert all(30.0 < peak < 1024.0 for peak in peaks.values()), peaks
 
@@ -141,11 +151,9 @@ def test_every_node_reports_its_cpu_time_per_step_within_the_machine(graph_run):
     """
     import os
 
-    from avoidman_ros.cli.launch_parameters import NODE_NAMES
-
     summary = graph_run["summary"]
     per_step = summary["node_cpu_per_step_us"]
-    assert set(per_step) == set(NODE_NAMES)
+    assert set(per_step) == set(graph_run["processes"])
     assert all(value > 0.0 for value in per_step.values()), per_step
     total_s = sum(per_step.values()) * summary["steps"] * 1e-6
     assert total_s <= os.cpu_count() * (summary["wall_time"] + 0.1), (total_s, summary["wall_time"])

@@ -187,8 +187,9 @@ def run_launch(
     realtime: bool = False,
     seed: int = 0,
     timeout_s: float = 1800.0,
+    compose: bool = False,
 ) -> dict:
-    """One ``avoidman-launch`` episode in a temporary directory.
+    """One ``avoidman-launch`` episode in a temporary directory (``--compose`` if ``compose``).
 
     Returns:
         Its summary (with ``node_peak_rss_mib``) plus ``realtime_factor`` = sim_time / stepping
@@ -218,6 +219,8 @@ def run_launch(
             command += ["--set", override]
         if realtime:
             command.append("--realtime")
+        if compose:
+            command.append("--compose")
         process = subprocess.run(command, capture_output=True, text=True, timeout=timeout_s + 60.0)
         if process.returncode != 0 or not summary_file.exists():
             tail = (process.stderr.strip() or process.stdout.strip()).splitlines()[-1:] or [

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from avoidman_ros.bench import targets
 from avoidman_ros.bench.targets import format_value
+from avoidman_ros.cli.launch_parameters import COMPOSED_NODE_NAMES, CONTAINER_PROCESS
 
 
 @dataclass(frozen=True)
@@ -158,7 +159,44 @@ def _rss_ratios(results: dict) -> list[Ratio]:
                 + ("" if reference_mib else "; no reference"),
             )
         )
+    container_mib = (results.get("composed_peak_rss_mib") or {}).get(CONTAINER_PROCESS)
+    if container_mib is not None:
+        # Composed, the four nodes share one process: each node's share of its peak.
+        ratios.append(
+            Ratio(
+                f"node_peak_rss_over_import[{CONTAINER_PROCESS}, per node]",
+                f"{CONTAINER_PROCESS} peak RSS / {len(COMPOSED_NODE_NAMES)} nodes / rclpy + "
+                "pinocchio + numpy import",
+                container_mib / len(COMPOSED_NODE_NAMES),
+                reference_mib,
+                "MiB",
+                targets.COMPILED_NODE_RSS_OVER_IMPORT_MAX,
+                note=f"the container: {container_mib:.0f} MiB for its "
+                f"{len(COMPOSED_NODE_NAMES)} nodes (--compose)"
+                + ("" if reference_mib else "; no reference"),
+            )
+        )
     return ratios
+
+
+def _overhead_ratio(
+    key: str,
+    name: str,
+    overhead_us: float | None,
+    hops: int | None,
+    round_trip_us: float | None,
+    note_suffix: str = "",
+) -> Ratio:
+    measured = round_trip_us is not None and hops is not None
+    return Ratio(
+        key,
+        name,
+        overhead_us,
+        hops * round_trip_us if measured else None,
+        "µs",
+        targets.GRAPH_OVERHEAD_OVER_ROUND_TRIPS_MAX,
+        note=f"{hops} hops × {round_trip_us:.0f} µs{note_suffix}" if measured else "not measured",
+    )
 
 
 def evaluate_ratios(results: dict) -> list[Ratio]:
@@ -191,22 +229,31 @@ def evaluate_ratios(results: dict) -> list[Ratio]:
         )
     )
     episodes = results.get("episodes", {})
-    lockstep = episodes.get("graph_lockstep", {}).get("planar_af", {})
     round_trip = _median(results, "dds_roundtrip_us")
+    lockstep = episodes.get("graph_lockstep", {}).get("planar_af", {})
     hops = lockstep.get("hops")
     ratios.append(
-        Ratio(
+        _overhead_ratio(
             "graph_overhead_over_round_trips",
             "planar_af lockstep overhead per step / (hops × DDS round trip)",
             lockstep.get("overhead_per_step_us"),
-            None if round_trip is None or hops is None else hops * round_trip,
-            "µs",
-            targets.GRAPH_OVERHEAD_OVER_ROUND_TRIPS_MAX,
-            note="not measured"
-            if round_trip is None or hops is None
-            else f"{hops} hops × {round_trip:.0f} µs",
+            hops,
+            round_trip,
         )
     )
+    composed = episodes.get("graph_lockstep_composed", {}).get("planar_af", {})
+    if composed:
+        # Against the same transport reference: the separate processes' round trip.
+        ratios.append(
+            _overhead_ratio(
+                "graph_overhead_over_round_trips[composed]",
+                "the same, episode nodes composed in one process (--compose)",
+                composed.get("overhead_per_step_us"),
+                hops,
+                round_trip,
+                "; no node isolation",
+            )
+        )
     inprocess = episodes.get("inprocess", {}).get("planar_af", {})
     ratios.append(
         Ratio(

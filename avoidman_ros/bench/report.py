@@ -53,14 +53,15 @@ def _episode_lines(episodes: dict) -> list[str]:
         f"{'episodes (multi_preview)':<44} {'steps':>6} {'sim s':>7} {'wall s':>7}"
         f" {'× real time':>12} {'wall/step µs':>13}"
     ]
-    for kind in ("inprocess", "graph_lockstep", "graph_realtime"):
+    for kind in ("inprocess", "graph_lockstep", "graph_lockstep_composed", "graph_realtime"):
         for name, summary in episodes.get(kind, {}).items():
+            label = kind.replace("graph_lockstep_composed", "composed")
             if "error" in summary:
-                lines.append(f"  {kind:<12} {name:<30} error: {summary['error']}")
+                lines.append(f"  {label:<12} {name:<30} error: {summary['error']}")
                 continue
             runs = summary.get("runs_realtime_factor") or []
             line = (
-                f"  {kind:<14} {name:<27} {summary['steps']:>6} {summary['sim_time']:>7.1f}"
+                f"  {label:<14} {name:<27} {summary['steps']:>6} {summary['sim_time']:>7.1f}"
                 f" {summary['wall_time']:>7.2f} {format_value(summary['realtime_factor']):>12}"
                 f" {summary['wall_per_step_us']:>13.0f}"
             )
@@ -152,6 +153,11 @@ def _memory_lines(results: dict) -> list[str]:
             f"{name} {value:.0f}" for name, value in results["node_peak_rss_mib"].items()
         )
         lines.append(f"node peak RSS (MiB, VmHWM): {rss}")
+    if results.get("composed_peak_rss_mib"):
+        rss = ", ".join(
+            f"{name} {value:.0f}" for name, value in results["composed_peak_rss_mib"].items()
+        )
+        lines.append(f"composed (--compose), process peak RSS (MiB, VmHWM): {rss}")
     if reference:
         if "error" in reference:
             lines.append(f"bare rclpy + pinocchio + numpy import: error: {reference['error']}")

@@ -189,10 +189,12 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
     lockstep_s = settings["lockstep_s"]
     overrides = [] if lockstep_s is None else [f"simulation.duration_s={lockstep_s}"]
     probes, inprocess_runs, critical_paths, graph_runs = [], [], [], []
+    composed_runs = []
     for index in range(settings["episode_runs"]):
         _log(
             f"planar_af: pair {index + 1} of {settings['episode_runs']}: DDS round trip,"
-            " in-process episode, its critical path after idle, node graph (lockstep)"
+            " in-process episode, its critical path after idle, node graph (lockstep), the same"
+            " graph composed"
         )
         probes.append(graph.measure_dds_roundtrip(settings["dds_count"]))
         inprocess_runs.append(
@@ -202,6 +204,9 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
             compute.time_critical_path("planar_af", "multi_preview", settings["critical_path_s"])
         )
         graph_runs.append(graph.run_launch("planar_af", "multi_preview", overrides))
+        composed_runs.append(
+            graph.run_launch("planar_af", "multi_preview", overrides, compose=True)
+        )
     results["dds_roundtrip_us"] = median_run(probes, key="median_us")
     lockstep = median_run(graph_runs)
     # The run with the median after-idle path (the lower middle for an even count), as median_run
@@ -237,6 +242,17 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
             lockstep["residual_per_step_us"] = lockstep["wall_per_step_us"] - total
         results["node_peak_rss_mib"] = lockstep.get("node_peak_rss_mib", {})
     results["episodes"]["graph_lockstep"] = {"planar_af": lockstep}
+    composed = median_run(composed_runs)
+    if "error" not in composed:
+        composed["hops"] = graph.LOCKSTEP_HOPS
+        pairs = graph.lockstep_pairs(probes, inprocess_runs, composed_runs)
+        if pairs:
+            composed["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")[
+                "overhead_per_step_us"
+            ]
+            composed["pairs"] = pairs
+        results["composed_peak_rss_mib"] = composed.get("node_peak_rss_mib", {})
+    results["episodes"]["graph_lockstep_composed"] = {"planar_af": composed}
 
 
 def run(quick: bool, peer: str | None, skip_graph: bool) -> dict:

@@ -48,10 +48,12 @@ from avoidman_ros.cli.common import (
     parse_seed,
 )
 from avoidman_ros.cli.launch_parameters import (
+    CONTAINER_PROCESS,
     NODE_NAMES,
     ParameterFileDumper,
     node_parameters,
     parse_node_parameter,
+    process_names,
 )
 from avoidman_ros.cli.launch_parameters import RECORDED_TOPICS as RECORDED_TOPICS  # re-exported
 from avoidman_ros.cli.launch_processes import (
@@ -181,6 +183,12 @@ def build_parser() -> OneLineParser:
         default=[],
         metavar="NODE:KEY=VALUE",
         help="set one node's parameter, e.g. planner:marker_period_s=0.5 (repeatable)",
+    )
+    parser.add_argument(
+        "--compose",
+        action="store_true",
+        help="run camera_window, planner, controller and simulator in one process "
+        f"({CONTAINER_PROCESS}): a quarter of their memory, but a node that fails ends all four",
     )
     parser.add_argument(
         "--foxglove",
@@ -352,6 +360,7 @@ def _run(
             "seed": arguments.seed,
             "overrides": list(arguments.set),
             "stepping": "realtime" if arguments.realtime else "lockstep",
+            "processes": "composed" if arguments.compose else "one per node",
             "ros_domain_id": domain_id,
         }
     }
@@ -390,6 +399,9 @@ def _run(
         flush=True,
     )
     warm_up_kernels(scenario, arguments.mode, arguments.seed)
+    processes = process_names(names, arguments.compose)
+    # The process whose output carries the simulator's progress, and whose end ends the episode.
+    stepping_process = CONTAINER_PROCESS if arguments.compose else "simulator"
     nodes = NodeProcesses()
     report = StartupReport(nodes, READY_LOG_LINE, WAITING_LOG_PREFIX)
     progress = TerminalProgress(f"{scenario.name}/{arguments.mode} (graph)")
@@ -401,17 +413,17 @@ def _run(
     }
     previous_handlers[signal.SIGINT] = signal.getsignal(signal.SIGINT)
     try:
-        for name in names:
+        for name in processes:
             report.started(name)
             nodes.start(
                 name,
                 params_file,
                 environment,
                 log_directory,
-                capture_stdout=(name == "simulator"),
+                capture_stdout=(name == stepping_process),
                 ros_arguments=ros_arguments,
             )
-        simulator = nodes.processes["simulator"]
+        simulator = nodes.processes[stepping_process]
         stepping = threading.Event()
         threading.Thread(
             target=follow_progress, args=(simulator, progress, stepping), daemon=True
@@ -440,7 +452,7 @@ def _run(
                     f"{nodes.log_tail(name)}",
                     file=sys.stderr,
                 )
-                stop_all(nodes, names)
+                stop_all(nodes, processes)
                 # A node rejects a bad -p or --log-level value after -- with status 2 before it
                 # starts.
                 return (
@@ -454,7 +466,7 @@ def _run(
                     f"{arguments.timeout:.0f} s",
                     file=sys.stderr,
                 )
-                stop_all(nodes, names)
+                stop_all(nodes, processes)
                 return EXIT_INCOMPLETE
             nodes.sample_usage(stepping=stepping.is_set())
             time.sleep(0.05)
@@ -466,15 +478,23 @@ def _run(
         # left running with its bag unfinalised. The stop is bounded (STOP_TIMEOUT_S, then SIGKILL).
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)
-        stop_all(nodes, names)
+        stop_all(nodes, processes)
         for signum, handler in previous_handlers.items():
             signal.signal(signum, handler)
     if interrupted:
         print(f"avoidman-launch: interrupted; bag finalised at {bag}", file=sys.stderr)
         return EXIT_INTERRUPTED
-    if nodes.processes["simulator"].returncode != 0 or not summary_path.exists():
+    code = nodes.processes[stepping_process].returncode
+    if code != 0 or not summary_path.exists():
+        # The container's status is that of its four nodes: name it, or a SIGKILL reads as the
+        # simulator's own failure.
+        what = (
+            "simulator failed"
+            if stepping_process == "simulator"
+            else (f"node {stepping_process} exited with status {code}")
+        )
         print(
-            f"avoidman-launch: error: simulator failed: {nodes.log_tail('simulator', 3)}",
+            f"avoidman-launch: error: {what}: {nodes.log_tail(stepping_process, 3)}",
             file=sys.stderr,
         )
         return EXIT_INCOMPLETE

@@ -17,6 +17,21 @@ import yaml
 #: Episode nodes in start order (the simulator last: it waits for the others anyway).
 NODE_NAMES = ("recorder", "camera_window", "planner", "controller", "simulator")
 
+#: ``--compose``: these nodes run in one process, :data:`CONTAINER_PROCESS`
+#: (:mod:`avoidman_ros.nodes.episode_container`), the recorder in its own.
+COMPOSED_NODE_NAMES = ("camera_window", "planner", "controller", "simulator")
+CONTAINER_PROCESS = "episode_container"
+
+
+def process_names(node_names: Sequence[str], compose: bool) -> tuple[str, ...]:
+    """The processes that run ``node_names``: one each, or the composed ones in one container."""
+    if not compose:
+        return tuple(node_names)
+    return tuple(name for name in node_names if name not in COMPOSED_NODE_NAMES) + (
+        CONTAINER_PROCESS,
+    )
+
+
 #: Every topic of the graph, recorded into the bag (README "Topics").
 RECORDED_TOPICS = (
     "/clock",

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from avoidman_ros.cli.common import TerminalProgress
+from avoidman_ros.cli.launch_parameters import COMPOSED_NODE_NAMES, CONTAINER_PROCESS
 from avoidman_ros.ros_environment import node_command
 
 #: Seconds to wait for nodes to stop after SIGINT before SIGKILL.
@@ -25,6 +26,8 @@ STOP_TIMEOUT_S = 20.0
 #: A node's log line once it is up: :data:`avoidman_ros.nodes.readiness.READY_LOG_LINE` for the
 #: nodes that announce ready, the recorder's first line, the bridge's serving line.
 _READY_MARKERS = {"recorder": "]: recording ", "foxglove_bridge": "]: serving "}
+#: Ready lines a process logs once all its nodes are up: the container, one per composed node.
+_READY_COUNTS = {CONTAINER_PROCESS: len(COMPOSED_NODE_NAMES)}
 #: Wall seconds a node may take to come up before the launcher says what it waits for.
 _WAIT_REPORT_S = 2.0
 
@@ -153,7 +156,7 @@ class StartupReport:
 
     Reads the nodes' logs as they grow: a node logs its ready line
     (``readiness.READY_LOG_LINE``) and, when its peers are slow to match, one line starting
-    ``readiness.WAITING_LOG_PREFIX``.
+    ``readiness.WAITING_LOG_PREFIX``. A container is up once each of its nodes logged its line.
     """
 
     def __init__(self, nodes: NodeProcesses, ready_line: str, waiting_prefix: str) -> None:
@@ -164,6 +167,7 @@ class StartupReport:
         self._read: dict[str, int] = {}
         self._started_s: dict[str, float] = {}
         self._reported_wait: set[str] = set()
+        self._ready_lines: dict[str, int] = {}
         self.ready: set[str] = set()
 
     def started(self, name: str) -> None:
@@ -187,6 +191,8 @@ class StartupReport:
             self._read[name] = self._read.get(name, 0) + len(complete.encode(errors="replace"))
             for line in complete.splitlines():
                 if self._markers[name] in line:
+                    self._ready_lines[name] = self._ready_lines.get(name, 0) + 1
+                if self._ready_lines.get(name, 0) >= _READY_COUNTS.get(name, 1):
                     self.ready.add(name)
                     print(
                         f"avoidman-launch: {name} ready ({time.monotonic() - started_s:.1f} s)",

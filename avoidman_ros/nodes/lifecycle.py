@@ -20,7 +20,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import Any
 
@@ -242,6 +242,35 @@ def run_node(
     Returns:
         Exit status: 0, or 2 for invalid arguments or parameters (one line on stderr).
     """
+    return run_nodes(
+        name,
+        (factory,),
+        args,
+        None if spin is None else lambda executor, nodes: spin(executor, nodes[0]),
+    )
+
+
+def run_nodes(
+    name: str,
+    factories: Sequence[Callable[[], Node]],
+    args: list[str] | None,
+    spin: Callable[[Any, list[Node]], None] | None = None,
+) -> int:
+    """:func:`run_node` for several nodes in one process, one executor (ROS 2 composition).
+
+    The nodes are built in order; if one cannot be built, those built before it are destroyed.
+    At the end every node waits for its reliable samples to be acknowledged, then all are
+    destroyed.
+
+    Args:
+        name: Process name for the one-line error.
+        factories: Build the nodes, in order.
+        args: Command-line arguments for rclpy (one parameter file may hold every node's section).
+        spin: Custom spin loop ``spin(executor, nodes)`` (default: spin until shutdown).
+
+    Returns:
+        Exit status: 0, or 2 for invalid arguments or parameters (one line on stderr).
+    """
     previous_hook = sys.unraisablehook
 
     def drop_interrupts(unraisable: Any) -> None:
@@ -253,16 +282,21 @@ def run_node(
 
     sys.unraisablehook = drop_interrupts
     try:
-        return _run_node(name, factory, args, spin)
+        return _run_nodes(name, factories, args, spin)
     finally:
         sys.unraisablehook = previous_hook
 
 
-def _run_node(
+def _destroy(nodes: list[Node]) -> None:
+    for node in nodes:
+        node.destroy_node()
+
+
+def _run_nodes(
     name: str,
-    factory: Callable[[], Node],
+    factories: Sequence[Callable[[], Node]],
     args: list[str] | None,
-    spin: Callable[[Any, Node], None] | None,
+    spin: Callable[[Any, list[Node]], None] | None,
 ) -> int:
     try:
         check_parameter_files(sys.argv if args is None else args)
@@ -277,10 +311,11 @@ def _run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         shut_down_rclpy()
         return 0
-    node = None
+    nodes: list[Node] = []
     try:
-        node = factory()
-        check_declared_parameters(node)
+        for factory in factories:
+            nodes.append(factory())
+            check_declared_parameters(nodes[-1])
     except (NodeConfigurationError, ParameterException) as error:
         message = (
             describe_parameter_exception(error)
@@ -288,8 +323,7 @@ def _run_node(
             else str(error)
         )
         print(f"{name}: error: {message}", file=sys.stderr)
-        if node is not None:
-            node.destroy_node()
+        _destroy(nodes)
         shut_down_rclpy()
         return 2
     except (KeyboardInterrupt, Exception) as error:
@@ -300,8 +334,7 @@ def _run_node(
         # in a compilation. With the context still up, an exception is a real failure.
         if not isinstance(error, (KeyboardInterrupt, ExternalShutdownException)) and rclpy.ok():
             raise
-        if node is not None:
-            node.destroy_node()
+        _destroy(nodes)
         shut_down_rclpy()
         return 0
     executor = None
@@ -316,12 +349,13 @@ def _run_node(
         # (spin_once in a loop: in rclpy 7.1.6 EventsExecutor.spin() never fires steady-clock
         # timers.)
         executor = EventsExecutor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         if spin is None:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
         else:
-            spin(executor, node)
+            spin(executor, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except rclpy_implementation.RCLError:
@@ -329,9 +363,10 @@ def _run_node(
             raise
         # A Ctrl-C just before the executor existed leaves the context invalid: no error.
     finally:
-        wait_for_acknowledgements(node)
+        for node in nodes:
+            wait_for_acknowledgements(node)
         if executor is not None:
             executor.shutdown()
-        node.destroy_node()
+        _destroy(nodes)
         shut_down_rclpy()
     return 0
