@@ -8,7 +8,9 @@ a signal (recorder, player) therefore init rclpy with ``SignalHandlerOptions.NO`
 :class:`ShutdownRequest`, and spin with :func:`spin_until`, which returns to Python at least every
 ``period_s`` so the request is seen promptly, and always between callbacks, never inside one.
 The episode nodes and the Foxglove bridge run through :func:`run_node`, the ros2/demos-style main:
-init, build, spin until Ctrl-C or shutdown, clean up, with one-line errors for bad input.
+init, build, spin until Ctrl-C or shutdown, clean up, with one-line errors for bad input;
+:func:`run_nodes` does the same for several nodes in one process and one executor (the
+``episode_container``).
 """
 
 from __future__ import annotations
