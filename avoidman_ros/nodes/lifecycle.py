@@ -365,8 +365,11 @@ def _run_nodes(
             raise
         # A Ctrl-C just before the executor existed leaves the context invalid: no error.
     finally:
+        # One bound for all: a container's nodes must not wait ACKNOWLEDGEMENT_TIMEOUT_S each
+        # for a recorder that is gone.
+        deadline = time.monotonic() + ACKNOWLEDGEMENT_TIMEOUT_S
         for node in nodes:
-            wait_for_acknowledgements(node)
+            wait_for_acknowledgements(node, max(0.0, deadline - time.monotonic()))
         if executor is not None:
             executor.shutdown()
         _destroy(nodes)
