@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 from netns import PrivateNetwork
 
 from avoidman_ros.bag.recover import recover_bag
+from avoidman_ros.cli.launch import command_line
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 CASES = {
@@ -45,25 +46,16 @@ def record_runs(directory: Path) -> dict[str, dict]:
     with PrivateNetwork() as network:
         processes = {}
         for key, (scenario, mode) in CASES.items():
-            command = [
-                sys.executable,
-                "-m",
-                "avoidman_ros.cli.launch",
-                "--scenario",
+            command = command_line(
                 scenario,
-                "--mode",
                 mode,
-                "--seed",
-                "1",
+                1,
+                directory / f"{key}.mcap",
+                directory / f"{key}.json",
+                300.0,
                 "--set",
                 f"simulation.duration_s={DURATION_S}",
-                "--bag",
-                str(directory / f"{key}.mcap"),
-                "--json",
-                str(directory / f"{key}.json"),
-                "--timeout",
-                "300",
-            ]
+            )
             processes[key] = network.popen(
                 command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
             )

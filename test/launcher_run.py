@@ -19,7 +19,6 @@ from __future__ import annotations
 import os
 import re
 import subprocess
-import sys
 import time
 import warnings
 from collections.abc import Sequence
@@ -29,6 +28,7 @@ from types import SimpleNamespace
 from netns import PrivateNetwork
 
 from avoidman_ros.bag import BagDamagedWarning, BagError, BagReader
+from avoidman_ros.cli.launch import command_line
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 #: Node start-up (imports, discovery) on a loaded 2-core machine takes up to ~20 s.
@@ -78,26 +78,17 @@ class LauncherRun:
         self.summary_path = directory / f"{name}.json"
         self.stdout_path = directory / f"{name}.out"
         self.stderr_path = directory / f"{name}.err"
-        command = [
-            sys.executable,
-            "-m",
-            "avoidman_ros.cli.launch",
-            "--scenario",
+        command = command_line(
             scenario,
-            "--mode",
             mode,
-            "--seed",
-            str(seed),
+            seed,
+            self.bag,
+            self.summary_path,
+            600.0,
             "--set",
             f"simulation.duration_s={duration_s}",
-            "--bag",
-            str(self.bag),
-            "--json",
-            str(self.summary_path),
-            "--timeout",
-            "600",
             *arguments,
-        ]
+        )
         launcher_environment = dict(os.environ)
         launcher_environment["PYTHONPATH"] = os.pathsep.join(
             filter(None, [str(REPO_ROOT), launcher_environment.get("PYTHONPATH", "")])

@@ -25,7 +25,7 @@ from launcher_run import REPO_ROOT, LauncherRun, wait_until_gone
 from netns import PrivateNetwork
 
 from avoidman_ros.bag import BagReader
-from avoidman_ros.cli.launch import log_directory_for, split_ros_arguments
+from avoidman_ros.cli.launch import command_line, log_directory_for, split_ros_arguments
 from avoidman_ros.cli.launch_parameters import NODE_NAMES, parse_node_parameter
 from avoidman_ros.ros_environment import (
     CHOSEN_DOMAIN_IDS,
@@ -220,31 +220,22 @@ def complete_run(network, tmp_path_factory):
     temporary.mkdir()
     environment = {"TMPDIR": str(temporary)}
     bag = directory / "complete.mcap"
-    command = [
-        sys.executable,
-        "-m",
-        "avoidman_ros.cli.launch",
-        "--scenario",
+    command = command_line(
         SCENARIO,
-        "--mode",
         "multi_preview",
-        "--seed",
-        "1",
+        1,
+        bag,
+        directory / "complete.json",
+        600.0,
         "--set",
         f"simulation.duration_s={DURATION_S}",
-        "--bag",
-        str(bag),
-        "--json",
-        str(directory / "complete.json"),
         "--node-param",
         f"planner:marker_period_s={PLANNER_MARKER_PERIOD_S}",
-        "--timeout",
-        "600",
         "--",
         "--ros-args",
         "--log-level",
         "debug",
-    ]
+    )
     env = dict(os.environ, PYTHONPATH=str(REPO_ROOT), **environment)
     env.pop("ROS_DOMAIN_ID", None)
     completed = network.run(

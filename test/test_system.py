@@ -21,6 +21,7 @@ from netns import PrivateNetwork
 from avoidman_ros.bag import (
     BagReader,  # noqa: E402  (after ros_environment setup in avoidman_ros.bag)
 )
+from avoidman_ros.cli.launch import command_line
 from avoidman_ros.cli.launch_parameters import NODE_NAMES, RECORDED_TOPICS, process_names
 from avoidman_ros.core.episode import run_episode
 from avoidman_ros.core.scenario import load_scenario
@@ -83,24 +84,9 @@ def graph_run(request, network, tmp_path_factory):
     directory = tmp_path_factory.mktemp(f"{scenario}_{mode}")
     bag = directory / "run.mcap"
     summary_file = directory / "summary.json"
-    command = [
-        sys.executable,
-        "-m",
-        "avoidman_ros.cli.launch",
-        "--scenario",
-        scenario,
-        "--mode",
-        mode,
-        "--seed",
-        "3",
-        "--bag",
-        str(bag),
-        "--json",
-        str(summary_file),
-        "--timeout",
-        "900",
-        *(["--compose"] if composed else []),
-    ]
+    command = command_line(
+        scenario, mode, 3, bag, summary_file, 900.0, *(["--compose"] if composed else [])
+    )
     completed = network.run(command, capture_output=True, text=True, timeout=1000)
     assert completed.returncode == 0, completed.stderr[-2000:]
     expected = run_episode(load_scenario(scenario), mode, seed=3).summary

@@ -16,6 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from avoidman_ros.cli.launch import command_line
 from avoidman_ros.ros_environment import MAX_DOMAIN_ID, node_environment
 
 #: Messages per lockstep step on the critical path: state → camera → planner → controller → command.
@@ -198,23 +199,7 @@ def run_launch(
     with tempfile.TemporaryDirectory(prefix="avoidman-bench-") as directory:
         bag = Path(directory) / "run.mcap"
         summary_file = Path(directory) / "summary.json"
-        command = [
-            sys.executable,
-            "-m",
-            "avoidman_ros.cli.launch",
-            "--scenario",
-            scenario,
-            "--mode",
-            mode,
-            "--seed",
-            str(seed),
-            "--bag",
-            str(bag),
-            "--json",
-            str(summary_file),
-            "--timeout",
-            str(timeout_s),
-        ]
+        command = command_line(scenario, mode, seed, bag, summary_file, timeout_s)
         for override in overrides:
             command += ["--set", override]
         if realtime:

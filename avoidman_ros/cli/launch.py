@@ -94,6 +94,40 @@ EXIT_INTERRUPTED = 130
 FOXGLOVE_DEFAULT_PORT = 8765
 
 
+def command_line(
+    scenario: str,
+    mode: str,
+    seed: int,
+    bag: Path,
+    summary: Path,
+    timeout_s: float,
+    *arguments: str,
+) -> list[str]:
+    """The argv of ``avoidman-launch`` for one episode, its bag and its ``--json`` summary.
+
+    Run with this interpreter (``python -m avoidman_ros.cli.launch``), as the bench and the tests
+    start it; ``arguments`` follow (``--compose``, ``--set``, ``-- --ros-args ...`` last).
+    """
+    return [
+        sys.executable,
+        "-m",
+        "avoidman_ros.cli.launch",
+        "--scenario",
+        scenario,
+        "--mode",
+        mode,
+        "--seed",
+        str(seed),
+        "--bag",
+        str(bag),
+        "--json",
+        str(summary),
+        "--timeout",
+        f"{timeout_s:g}",
+        *arguments,
+    ]
+
+
 def default_bag_path(scenario: str, mode: str, seed: int) -> Path:
     """``bags/<scenario>_<mode>_s<seed>_<UTC time>.mcap`` under the current directory."""
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
