@@ -278,10 +278,18 @@ def test_ros_arguments_reach_every_node_and_a_node_parameter_only_its_node(compl
     logs = log_directory_for(bag)
     for name in NODE_NAMES:
         assert "[DEBUG]" in (logs / f"{name}.log").read_text(), name
-    counts = BagReader(bag).message_counts()
+    reader = BagReader(bag)
+    counts = reader.message_counts()
     steps = int(round(DURATION_S / STEP_S))
-    # The planner's markers follow its own period; the simulator's keep theirs.
-    assert counts["/planner/markers"] == _markers_expected(PLANNER_MARKER_PERIOD_S, steps) == 2
+    # The planner's markers follow its own period; the simulator's keep theirs. Counted by stamp:
+    # a state the simulator re-sent (no answer within resend_timeout_s on a loaded host) is
+    # answered again with the same messages, markers included.
+    planner_stamps = {
+        (marker.header.stamp.sec, marker.header.stamp.nanosec)
+        for message in reader.messages(["/planner/markers"])
+        for marker in message.message.markers
+    }
+    assert len(planner_stamps) == _markers_expected(PLANNER_MARKER_PERIOD_S, steps) == 2
     # The simulator's marker period stays 0.1 s: at least one array per 0.1 s slot.
     assert counts["/avoidman/markers"] >= _markers_expected(SIMULATOR_MARKER_PERIOD_S, steps) == 10
 
