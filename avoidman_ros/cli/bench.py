@@ -175,6 +175,26 @@ def _compute_figures(name: str, settings: dict, pink_version: str | None) -> tup
     return figures, recording
 
 
+def _lockstep_record(
+    probes: list[dict], inprocess_runs: list[dict], graph_runs: list[dict]
+) -> dict:
+    """The median graph run, with its hops and the overhead of the back-to-back triples."""
+    from avoidman_ros.bench import graph
+    from avoidman_ros.bench.timing import median_run
+
+    record = median_run(graph_runs)
+    if "error" in record:
+        return record
+    record["hops"] = graph.LOCKSTEP_HOPS
+    pairs = graph.lockstep_pairs(probes, inprocess_runs, graph_runs)
+    if pairs:
+        record["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")[
+            "overhead_per_step_us"
+        ]
+        record["pairs"] = pairs
+    return record
+
+
 def _graph_lockstep(results: dict, settings: dict) -> None:
     """The lockstep graph on planar_af, each run paired with a round trip and an in-process run.
 
@@ -208,7 +228,7 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
             graph.run_launch("planar_af", "multi_preview", overrides, compose=True)
         )
     results["dds_roundtrip_us"] = median_run(probes, key="median_us")
-    lockstep = median_run(graph_runs)
+    lockstep = _lockstep_record(probes, inprocess_runs, graph_runs)
     # The run with the median after-idle path (the lower middle for an even count), as median_run
     # picks episodes; its key is nested, so it is picked here.
     ordered = sorted(
@@ -220,19 +240,12 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
     ]
     results["critical_path"] = critical_path
     if "error" not in lockstep:
-        lockstep["hops"] = graph.LOCKSTEP_HOPS
         if critical_path["realtime_factor_ceiling"] is not None:
             lockstep["note"] = (
                 f"in-process critical path after {1e3 * critical_path['idle_s']:.0f} ms asleep:"
                 f" {critical_path['after_idle']['critical_path_us']:.0f} µs,"
                 f" at most {critical_path['realtime_factor_ceiling']:.1f}×"
             )
-        pairs = graph.lockstep_pairs(probes, inprocess_runs, graph_runs)
-        if pairs:
-            lockstep["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")[
-                "overhead_per_step_us"
-            ]
-            lockstep["pairs"] = pairs
         computes = lockstep.get("node_compute_us", {})
         if computes and "error" not in computes:
             # Where a lockstep step goes: each node's own compute (median, from the bag's
@@ -242,15 +255,8 @@ def _graph_lockstep(results: dict, settings: dict) -> None:
             lockstep["residual_per_step_us"] = lockstep["wall_per_step_us"] - total
         results["node_peak_rss_mib"] = lockstep.get("node_peak_rss_mib", {})
     results["episodes"]["graph_lockstep"] = {"planar_af": lockstep}
-    composed = median_run(composed_runs)
+    composed = _lockstep_record(probes, inprocess_runs, composed_runs)
     if "error" not in composed:
-        composed["hops"] = graph.LOCKSTEP_HOPS
-        pairs = graph.lockstep_pairs(probes, inprocess_runs, composed_runs)
-        if pairs:
-            composed["overhead_per_step_us"] = median_run(pairs, key="overhead_per_step_us")[
-                "overhead_per_step_us"
-            ]
-            composed["pairs"] = pairs
         results["composed_peak_rss_mib"] = composed.get("node_peak_rss_mib", {})
     results["episodes"]["graph_lockstep_composed"] = {"planar_af": composed}
 

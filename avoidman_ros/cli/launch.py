@@ -525,7 +525,7 @@ def _run(
         what = (
             "simulator failed"
             if stepping_process == "simulator"
-            else (f"node {stepping_process} exited with status {code}")
+            else f"node {stepping_process} exited with status {code}"
         )
         print(
             f"avoidman-launch: error: {what}: {nodes.log_tail(stepping_process, 3)}",

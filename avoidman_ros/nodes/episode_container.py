@@ -26,13 +26,10 @@ from avoidman_ros.nodes.controller import ControllerNode
 from avoidman_ros.nodes.planner import PlannerNode
 from avoidman_ros.nodes.simulator import SimulatorNode, spin_until_finished
 
-#: The composed nodes, in the order they are built (the simulator last: it starts stepping once
-#: the others have announced ready).
-COMPOSED_NODES = ("camera_window", "planner", "controller", "simulator")
-
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point of the ``episode_container`` process."""
+    # Built in this order, the simulator last: it starts stepping once the others are ready.
     return lifecycle.run_nodes(
         "episode_container",
         (CameraWindowNode, PlannerNode, ControllerNode, SimulatorNode),

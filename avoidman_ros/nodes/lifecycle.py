@@ -260,7 +260,8 @@ def run_nodes(
 ) -> int:
     """:func:`run_node` for several nodes in one process, one executor (ROS 2 composition).
 
-    The nodes are built in order; if one cannot be built, those built before it are destroyed.
+    The nodes are built in order; if one rejects its parameters or the build is interrupted,
+    those built before it are destroyed.
     At the end every node waits for its reliable samples to be acknowledged, then all are
     destroyed.
 
